@@ -1,0 +1,42 @@
+"""robust_oco_cert: certified robustness margins for OCO disturbance-rejection controllers.
+
+Implements and extends Lai & Seiler, "Robust Online Convex Optimization for Disturbance
+Rejection" (arXiv:2405.07037).
+"""
+
+from __future__ import annotations
+
+from .exceptions import (
+    CertificateFormatError,
+    ContinuousTimeError,
+    DimensionError,
+    HorizonError,
+    InputError,
+    NotStabilizingError,
+    NumericalError,
+    RobustOCOError,
+    SolverError,
+    UnstableSystemError,
+)
+from .systems import DiscreteSystem, as_system, impulse_response, series, spectral_radius
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "__version__",
+    "CertificateFormatError",
+    "ContinuousTimeError",
+    "DimensionError",
+    "HorizonError",
+    "InputError",
+    "NotStabilizingError",
+    "NumericalError",
+    "RobustOCOError",
+    "SolverError",
+    "UnstableSystemError",
+    "DiscreteSystem",
+    "as_system",
+    "impulse_response",
+    "series",
+    "spectral_radius",
+]

@@ -1,0 +1,95 @@
+"""Input checks shared by every public function (one place, one message style)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .exceptions import DimensionError, InputError
+
+__all__ = [
+    "as_matrix",
+    "as_finite_array",
+    "check_nonnegative",
+    "check_positive",
+    "check_options",
+]
+
+
+def as_finite_array(value: Any, name: str, *, ndim: int | None = None) -> np.ndarray:
+    """Return ``value`` as a float array, raising if it is non-numeric or not finite."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(
+            f"{name} must be a real numeric array; found {type(value).__name__}"
+        ) from exc
+    if ndim is not None and arr.ndim != ndim:
+        raise DimensionError(f"{name} must have {ndim} dimensions; found shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} must contain only finite values; found NaN or inf")
+    return arr
+
+
+def as_matrix(
+    value: Any,
+    name: str,
+    *,
+    shape: tuple[int | None, int | None] | None = None,
+) -> np.ndarray:
+    """Return ``value`` as a finite 2-D float array (scalars become 1x1, vectors columns).
+
+    ``shape`` entries that are ``None`` are not checked.
+    """
+    arr = as_finite_array(value, name)
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1:
+        arr = arr.reshape(-1, 1) if arr.size else arr.reshape(0, 0)
+    elif arr.ndim != 2:
+        raise DimensionError(f"{name} must be a matrix (2-D); found shape {arr.shape}")
+    if shape is not None:
+        for axis, (want, got) in enumerate(zip(shape, arr.shape)):
+            if want is not None and want != got:
+                what = "rows" if axis == 0 else "columns"
+                raise DimensionError(
+                    f"{name} has the wrong number of {what}; expected {want} instead of {got}"
+                )
+    return arr
+
+
+def _as_real(value: Any, name: str) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be a real number; found {value!r}") from exc
+    if math.isnan(out):
+        raise InputError(f"{name} must be a real number; found NaN")
+    return out
+
+
+def check_nonnegative(value: Any, name: str, *, allow_inf: bool = False) -> float:
+    """Return ``value`` as a float, raising unless it is ``>= 0`` (and finite unless allowed)."""
+    out = _as_real(value, name)
+    if out < 0:
+        raise InputError(f"{name} must be nonnegative; found {out!r}")
+    if math.isinf(out) and not allow_inf:
+        raise InputError(f"{name} must be finite; found inf")
+    return out
+
+
+def check_positive(value: Any, name: str, *, allow_inf: bool = False) -> float:
+    """Return ``value`` as a float, raising unless it is ``> 0`` (and finite unless allowed)."""
+    out = check_nonnegative(value, name, allow_inf=allow_inf)
+    if out == 0:
+        raise InputError(f"{name} must be positive; found 0")
+    return out
+
+
+def check_options(value: str, name: str, allowed: tuple[str, ...]) -> str:
+    """Raise unless ``value`` is one of ``allowed``."""
+    if value not in allowed:
+        raise InputError(f"{name} must be one of {allowed}; found {value!r}")
+    return value

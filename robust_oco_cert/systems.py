@@ -1,0 +1,274 @@
+"""Discrete-time LTI systems: one frozen container and one conversion point.
+
+Every public function of the toolkit that takes a system calls :func:`as_system`, so the accepted
+forms (matrices, tuples, python-control and scipy objects) and their checks live here only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ._validation import as_finite_array, as_matrix, check_positive
+from .exceptions import ContinuousTimeError, DimensionError, InputError, UnstableSystemError
+
+__all__ = [
+    "DiscreteSystem",
+    "as_system",
+    "impulse_response",
+    "spectral_radius",
+    "series",
+    "STABILITY_MARGIN",
+]
+
+#: ``rho(A) >= 1 - STABILITY_MARGIN`` is treated as unstable or marginally stable (SPEC section 3).
+STABILITY_MARGIN = 1e-12
+
+_CT_HINT = (
+    "robust_oco_cert works in discrete time only; discretise first, e.g. with "
+    "control.sample_system(sys, Ts) or scipy.signal.cont2discrete((A, B, C, D), Ts)"
+)
+
+
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    arr = np.array(arr, dtype=float, copy=True)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class DiscreteSystem:
+    """Discrete-time LTI system ``x+ = A x + B u``, ``y = C x + D u`` (arrays are read-only).
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices of shapes ``(n, n)``, ``(n, m)``, ``(p, n)``, ``(p, m)``.
+        ``n = 0`` (a static gain) is allowed.
+    dt : float or True, optional
+        Sampling time; ``True`` means discrete time with unspecified period (python-control's
+        convention).
+
+    Examples
+    --------
+    >>> G = DiscreteSystem([[0.9]], [[0.1]], [[1.0]], [[0.0]])
+    >>> G.nstates, G.ninputs, G.noutputs
+    (1, 1, 1)
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    dt: float | bool = True
+    _checked: bool = field(default=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        D = as_matrix(self.D, "D")
+        p, m = D.shape
+        A = as_finite_array(self.A, "A")
+        n = 0 if A.size == 0 else (1 if A.ndim == 0 else A.shape[0])
+        A = A.reshape(n, n) if A.ndim < 2 else A
+        if A.ndim != 2 or A.shape[0] != A.shape[1]:
+            raise DimensionError(f"A must be square; found shape {A.shape}")
+        B = _reshape_block(self.B, "B", n, m)
+        C = _reshape_block(self.C, "C", p, n)
+        dt = self.dt
+        if dt is None or dt is False or (not isinstance(dt, bool) and float(dt) == 0.0):
+            raise ContinuousTimeError(f"dt={dt!r} denotes a continuous-time system; {_CT_HINT}")
+        if not isinstance(dt, bool):
+            dt = check_positive(dt, "dt")
+        for name, value in (("A", A), ("B", B), ("C", C), ("D", D)):
+            object.__setattr__(self, name, _frozen(value))
+        object.__setattr__(self, "dt", dt)
+        object.__setattr__(self, "_checked", True)
+
+    @property
+    def nstates(self) -> int:
+        """Number of states ``n``."""
+        return int(self.A.shape[0])
+
+    @property
+    def ninputs(self) -> int:
+        """Number of inputs ``m``."""
+        return int(self.B.shape[1])
+
+    @property
+    def noutputs(self) -> int:
+        """Number of outputs ``p``."""
+        return int(self.C.shape[0])
+
+    @property
+    def spectral_radius(self) -> float:
+        """Spectral radius of ``A`` (0 for a static gain)."""
+        return spectral_radius(self.A)
+
+    def check_stable(self, name: str = "system") -> None:
+        """Raise :class:`UnstableSystemError` unless ``rho(A) < 1 - STABILITY_MARGIN``."""
+        if self.nstates == 0:
+            return
+        eig = np.linalg.eigvals(self.A)
+        k = int(np.argmax(np.abs(eig)))
+        if abs(eig[k]) >= 1.0 - STABILITY_MARGIN:
+            raise UnstableSystemError(
+                f"{name} is not stable: eigenvalue {eig[k]:.6g} of A has modulus "
+                f"{abs(eig[k]):.12g} >= 1 - {STABILITY_MARGIN:g}; an induced norm exists only "
+                "for Schur-stable systems"
+            )
+
+    def __getitem__(self, key: tuple[Any, Any]) -> DiscreteSystem:
+        """Sub-system ``sys[rows, cols]`` (outputs, inputs), like python-control."""
+        rows, cols = key
+        r = np.arange(self.noutputs)[rows]
+        c = np.arange(self.ninputs)[cols]
+        r, c = np.atleast_1d(r), np.atleast_1d(c)
+        return DiscreteSystem(self.A, self.B[:, c], self.C[r, :], self.D[np.ix_(r, c)], self.dt)
+
+    def __repr__(self) -> str:
+        return (
+            f"DiscreteSystem(nstates={self.nstates}, ninputs={self.ninputs}, "
+            f"noutputs={self.noutputs}, dt={self.dt!r}, rho={self.spectral_radius:.6g})"
+        )
+
+    def to_control(self) -> Any:
+        """Return the equivalent python-control ``StateSpace``."""
+        import control
+
+        return control.ss(self.A, self.B, self.C, self.D, self.dt)
+
+
+def _reshape_block(value: Any, name: str, rows: int, cols: int) -> np.ndarray:
+    arr = as_finite_array(value, name)
+    if arr.size == 0 and rows * cols == 0:
+        return np.zeros((rows, cols))
+    if arr.ndim < 2 and arr.size == rows * cols:
+        arr = arr.reshape(rows, cols)
+    if arr.shape != (rows, cols):
+        raise DimensionError(f"{name} has the wrong shape; expected {(rows, cols)} instead of {arr.shape}")
+    return arr
+
+
+def spectral_radius(A: np.ndarray) -> float:
+    """Spectral radius ``max |eig(A)|`` (0 for an empty matrix)."""
+    A = np.asarray(A, dtype=float)
+    if A.size == 0:
+        return 0.0
+    return float(np.max(np.abs(np.linalg.eigvals(A))))
+
+
+def as_system(obj: Any, name: str = "system", *, dt: float | bool | None = None) -> DiscreteSystem:
+    """Convert ``obj`` to a :class:`DiscreteSystem`.
+
+    Accepted forms: a :class:`DiscreteSystem`; a scalar, list or array (a static gain ``D``); a
+    *tuple* ``(A, B, C, D)`` (discrete time); a *tuple* ``(num, den)`` of a discrete SISO transfer
+    function (descending powers of ``z``);
+    python-control ``StateSpace`` / ``TransferFunction`` with a discrete time base; scipy
+    ``dlti`` (``StateSpace`` / ``TransferFunction`` / ``ZerosPolesGain`` with ``dt``).
+    Continuous-time objects raise :class:`ContinuousTimeError`.
+
+    Examples
+    --------
+    >>> as_system(([[0.9]], [[0.1]], [[1.0]], [[0.0]])).nstates
+    1
+    >>> as_system(2.0).D
+    array([[2.]])
+    """
+    if isinstance(obj, DiscreteSystem):
+        return obj
+    tdt: float | bool = True if dt is None else dt
+    mod = type(obj).__module__
+    if mod.startswith("control"):
+        return _from_control(obj, name)
+    if mod.startswith("scipy.signal"):
+        return _from_scipy(obj, name)
+    if isinstance(obj, tuple) and len(obj) == 4:
+        A, B, C, D = obj
+        return DiscreteSystem(A, B, C, D, tdt)
+    if isinstance(obj, tuple) and len(obj) == 2:
+        from scipy.signal import tf2ss
+
+        num, den = (as_finite_array(v, f"{name} transfer-function coefficients") for v in obj)
+        if np.ndim(num) > 1:
+            raise DimensionError(f"{name}: (num, den) must describe a SISO transfer function")
+        if len(np.trim_zeros(np.atleast_1d(num), "f")) > len(np.trim_zeros(np.atleast_1d(den), "f")):
+            raise InputError(f"{name}: transfer function is improper (deg num > deg den)")
+        return DiscreteSystem(*tf2ss(num, den), dt=tdt)
+    if isinstance(obj, int | float | list | np.ndarray | np.number) and not isinstance(obj, bool):
+        D = as_matrix(obj, name)
+        return DiscreteSystem(np.zeros((0, 0)), np.zeros((0, D.shape[1])),
+                              np.zeros((D.shape[0], 0)), D, tdt)
+    raise InputError(
+        f"{name}: cannot interpret an object of type {type(obj).__name__} as a discrete-time "
+        "system; pass (A, B, C, D), a python-control or scipy.signal system, or a DiscreteSystem"
+    )
+
+
+def _from_control(obj: Any, name: str) -> DiscreteSystem:
+    import control
+
+    if not isinstance(obj, control.LTI):
+        raise InputError(f"{name}: unsupported python-control object {type(obj).__name__}")
+    dt = obj.dt
+    if dt is None or (not isinstance(dt, bool) and dt == 0) or dt is False:
+        raise ContinuousTimeError(f"{name} is continuous-time (dt={dt!r}); {_CT_HINT}")
+    ss = obj if isinstance(obj, control.StateSpace) else control.ss(obj)
+    return DiscreteSystem(ss.A, ss.B, ss.C, ss.D, dt)
+
+
+def _from_scipy(obj: Any, name: str) -> DiscreteSystem:
+    from scipy import signal
+
+    if not isinstance(obj, signal.lti | signal.dlti):
+        raise InputError(f"{name}: unsupported scipy.signal object {type(obj).__name__}")
+    if isinstance(obj, signal.lti) or getattr(obj, "dt", None) is None:
+        raise ContinuousTimeError(f"{name} is a continuous-time scipy system; {_CT_HINT}")
+    ss = obj.to_ss()
+    return DiscreteSystem(ss.A, ss.B, ss.C, ss.D, float(obj.dt))
+
+
+def impulse_response(sys: Any, n: int) -> np.ndarray:
+    """Markov parameters ``h[0] = D``, ``h[k] = C A^(k-1) B`` for ``k < n``.
+
+    Returns an array of shape ``(n, noutputs, ninputs)``. Cost: one ``n x n`` by ``n x m`` product
+    per sample, then one batched product with ``C``.
+
+    Examples
+    --------
+    >>> impulse_response(([[0.5]], [[1.0]], [[2.0]], [[0.0]]), 4)[:, 0, 0]
+    array([0.  , 2.  , 1.  , 0.5 ])
+    """
+    G = as_system(sys)
+    n = int(n)
+    if n < 1:
+        raise InputError(f"n must be a positive number of samples; found {n}")
+    nx, nu, ny = G.nstates, G.ninputs, G.noutputs
+    h = np.empty((n, ny, nu))
+    h[0] = G.D
+    if n == 1:
+        return h
+    X = np.empty((n - 1, nx, nu))
+    if nx:
+        X[0] = G.B
+        for k in range(1, n - 1):
+            np.matmul(G.A, X[k - 1], out=X[k])
+    else:
+        X[:] = 0.0
+    h[1:] = np.matmul(G.C, X)
+    return h
+
+
+def series(first: Any, second: Any) -> DiscreteSystem:
+    """Series connection ``second @ first`` (``first`` acts on the input, in state space)."""
+    G1, G2 = as_system(first, "first"), as_system(second, "second")
+    if G2.ninputs != G1.noutputs:
+        raise DimensionError(
+            f"series: second system has {G2.ninputs} inputs but first has {G1.noutputs} outputs"
+        )
+    n1, n2 = G1.nstates, G2.nstates
+    A = np.block([[G1.A, np.zeros((n1, n2))], [G2.B @ G1.C, G2.A]])
+    B = np.vstack([G1.B, G2.B @ G1.D])
+    C = np.hstack([G2.D @ G1.C, G2.C])
+    D = G2.D @ G1.D
+    return DiscreteSystem(A, B, C, D, G1.dt if not isinstance(G1.dt, bool) else G2.dt)
