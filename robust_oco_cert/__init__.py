@@ -18,6 +18,12 @@ from .exceptions import (
     SolverError,
     UnstableSystemError,
 )
+from .projections import (
+    PROJECTION_METHODS,
+    induced_inf_norm,
+    project_linf_ball,
+    project_rows_l1,
+)
 from .systems import DiscreteSystem, as_system, impulse_response, series, spectral_radius
 
 __version__ = "0.1.0"
@@ -39,4 +45,8 @@ __all__ = [
     "impulse_response",
     "series",
     "spectral_radius",
+    "PROJECTION_METHODS",
+    "induced_inf_norm",
+    "project_linf_ball",
+    "project_rows_l1",
 ]

@@ -1,0 +1,309 @@
+"""Projections onto the induced ∞-norm ball of FIR gains (eqs. constraint-set, projection-explicit).
+
+The robust OCO controller keeps its stacked FIR gain ``M_t = [M_t^[0] ... M_t^[H-1]]`` inside
+
+    𝓜 = {M ∈ R^{nu × nx·H} : ‖M‖_{∞→∞} ≤ β}                       (eq. constraint-set)
+
+where ``‖M‖_{∞→∞}`` is the matrix ∞-norm, the largest absolute row sum. Three ways to map a
+gradient step back into 𝓜 are provided, all behind :func:`project_linf_ball`:
+
+``"radial"``
+    The paper's rescaling ``β M / ‖M‖_{∞→∞}`` when outside (eq. projection-explicit). Feasible,
+    but not the nearest point of 𝓜 in general.
+``"exact"``
+    The Frobenius-nearest point. 𝓜 is a product over rows of ℓ1 balls of radius β, so the
+    projection decouples: each row is projected onto its ℓ1 ball by the sort-based method of
+    Duchi et al. (2008), vectorised over rows (:func:`project_rows_l1`).
+``"cvxpy"``
+    The same projection posed as ``min ‖M − V‖_F² s.t. ‖M‖_∞ ≤ β`` and solved by Clarabel
+    through cvxpy. It is the reference the exact method is tested against, and the slow
+    baseline of ``benchmarks/bench_projections.py``.
+
+With ``nu = 1`` and ``nx·H = 1`` (the paper's numerical example) the three coincide: the set is
+the interval ``[-β, β]`` and every method is a clip. They differ as soon as a row has more than
+one entry (``H > 1`` or ``nx > 1``) or there is more than one row (MIMO, ``nu > 1``), see
+``docs/projections.md``.
+
+References
+----------
+.. [1] J. Duchi, S. Shalev-Shwartz, Y. Singer, T. Chandra, "Efficient projections onto the
+   ℓ1-ball for learning in high dimensions", ICML 2008. doi:10.1145/1390156.1390191
+.. [2] L. Condat, "Fast projection onto the simplex and the ℓ1 ball", Mathematical Programming
+   158, 2016. doi:10.1007/s10107-015-0946-6
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import warnings
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ._validation import as_finite_array, check_nonnegative, check_options
+from .exceptions import DimensionError, SolverError
+
+if TYPE_CHECKING:  # cvxpy is imported lazily: it costs ~0.7 s and only method="cvxpy" needs it
+    import cvxpy as cp
+
+__all__ = [
+    "CVXPY_SOLVER_OPTIONS",
+    "PROJECTION_METHODS",
+    "induced_inf_norm",
+    "project_linf_ball",
+    "project_rows_l1",
+]
+
+#: Clarabel settings for ``method="cvxpy"``, tighter than Clarabel's defaults (1e-8). The data
+#: are scaled to ``max|V| = 1`` before the solve, so these act as relative tolerances. With a
+#: quadratic objective the error in the minimiser is of order sqrt(gap) at degenerate points (an
+#: entry exactly at the threshold); 1e-12 keeps it below 1e-6 relative (measured worst 3e-7),
+#: while 1e-14 makes Clarabel stop at "almost solved" on such points.
+CVXPY_SOLVER_OPTIONS: dict[str, float] = {
+    "tol_gap_abs": 1e-12,
+    "tol_gap_rel": 1e-12,
+    "tol_feas": 1e-12,
+}
+
+#: Accepted values of ``method`` in :func:`project_linf_ball` (and of a simulator's
+#: ``projection=``).
+PROJECTION_METHODS: tuple[str, ...] = ("exact", "cvxpy", "radial")
+
+
+def _as_gain(M: Any) -> np.ndarray:
+    """Return ``M`` as a finite float array with 2 (stacked) or 3 (per-lag) dimensions."""
+    arr = as_finite_array(M, "M")
+    if arr.ndim not in (2, 3):
+        raise DimensionError(
+            "M must be the stacked FIR gain of shape (nu, nx*H) or the per-lag form of shape "
+            f"(H, nu, nx); found shape {arr.shape}"
+        )
+    return arr
+
+
+def _to_stacked(arr: np.ndarray) -> np.ndarray:
+    """Map ``(H, nu, nx)`` to the stacked ``(nu, nx*H)`` form ``[M^[0] ... M^[H-1]]``."""
+    if arr.ndim == 2:
+        return arr
+    H, nu, nx = arr.shape
+    return arr.transpose(1, 0, 2).reshape(nu, H * nx)
+
+
+def _from_stacked(stacked: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """Inverse of :func:`_to_stacked` for an input of shape ``shape``."""
+    if len(shape) == 2:
+        return stacked
+    H, nu, nx = shape
+    return np.ascontiguousarray(stacked.reshape(nu, H, nx).transpose(1, 0, 2))
+
+
+def induced_inf_norm(M: Any) -> float:
+    """Induced ∞-norm ``‖M‖_{∞→∞}`` of an FIR gain: the largest absolute row sum.
+
+    Parameters
+    ----------
+    M : array_like
+        Either the stacked gain ``[M^[0] ... M^[H-1]]`` of shape ``(nu, nx*H)`` (2-D; column
+        ``i*nx + j`` holds lag ``i``, state ``j``), or the per-lag form of shape ``(H, nu, nx)``
+        (3-D; ``M[i]`` is ``M^[i]``). Both give the same norm: row ``r`` of the stacked matrix
+        holds the entries ``M[:, r, :]`` of the per-lag form.
+
+    Returns
+    -------
+    float
+        ``max_r Σ_c |M_rc|`` (eq. constraint-set); ``0.0`` for an empty gain.
+
+    Raises
+    ------
+    InputError
+        If ``M`` is not numeric or not finite.
+    DimensionError
+        If ``M`` is neither 2-D nor 3-D.
+
+    Examples
+    --------
+    >>> induced_inf_norm([[1.0, -2.0], [0.5, 0.5]])
+    3.0
+    >>> induced_inf_norm(np.ones((4, 2, 3)))  # H = 4, nu = 2, nx = 3: row sums 12
+    12.0
+    """
+    arr = _to_stacked(_as_gain(M))
+    if arr.size == 0:
+        return 0.0
+    return float(np.abs(arr).sum(axis=1).max())
+
+
+def project_rows_l1(V: np.ndarray, radius: float) -> np.ndarray:
+    """Project every row of ``V`` onto the ℓ1 ball of radius ``radius`` (internal fast path).
+
+    This is the kernel of ``project_linf_ball(..., method="exact")`` without any input checks,
+    for hot loops (the OCO simulator calls it once per time step). The Frobenius-nearest point
+    of 𝓜 = {M : ‖M‖_{∞→∞} ≤ radius} is obtained row by row; rows already inside are copied
+    unchanged, and each row outside becomes ``sign(v) · max(|v| − θ, 0)`` with the threshold
+    ``θ > 0`` for which its ℓ1 norm is ``radius`` (sort-based, Duchi et al. 2008 [1]_),
+    computed for all active rows at once (no Python loop over rows).
+
+    Parameters
+    ----------
+    V : numpy.ndarray
+        Float array of shape ``(rows, cols)``; not checked (must be 2-D, finite, float).
+    radius : float
+        Ball radius, finite and ``>= 0`` (not checked; :func:`project_linf_ball` handles ``inf``).
+
+    Returns
+    -------
+    numpy.ndarray
+        A new array of the shape of ``V``. Each projected row has ℓ1 norm ``radius`` up to
+        rounding: it may exceed ``radius`` by a few units in the last place of ``‖v‖_1``.
+
+    References
+    ----------
+    .. [1] J. Duchi et al., ICML 2008. doi:10.1145/1390156.1390191
+
+    Examples
+    --------
+    >>> project_rows_l1(np.array([[3.0, 1.0], [0.2, -0.3]]), 2.0)
+    array([[ 2. ,  0. ],
+           [ 0.2, -0.3]])
+    """
+    absV = np.abs(V)
+    active = absV.sum(axis=1) > radius
+    if not active.any():
+        return V.copy()
+    n = V.shape[1]
+    if n == 1:  # each row is a scalar: the ℓ1 ball is an interval and the projection a clip
+        return np.clip(V, -radius, radius)
+    A = absV[active]
+    U = np.sort(A, axis=1)[:, ::-1]
+    excess = np.cumsum(U, axis=1) - radius
+    # Duchi et al.: rho = max{j : U_j - excess_j / j > 0}; the test holds on a prefix of j.
+    holds = U * np.arange(1, n + 1) > excess
+    holds[:, 0] = True  # exact for j = 1 (radius >= 0), but lost to rounding if radius << U_1
+    rho = n - np.argmax(holds[:, ::-1], axis=1)
+    theta = excess[np.arange(A.shape[0]), rho - 1] / rho
+    out = V.copy()
+    out[active] = np.copysign(np.maximum(A - theta[:, None], 0.0), V[active])
+    return out
+
+
+def _project_radial(V: np.ndarray, beta: float) -> np.ndarray:
+    norm = float(np.abs(V).sum(axis=1).max())
+    if norm <= beta:
+        return V.copy()
+    return V * (beta / norm)
+
+
+@functools.lru_cache(maxsize=32)
+def _cvxpy_problem(
+    rows: int, cols: int
+) -> tuple[cp.Problem, cp.Parameter, cp.Parameter, cp.Variable]:
+    """Build (once per shape) the parameterised problem ``min ‖X − V‖_F² s.t. ‖X‖_∞ ≤ β``.
+
+    ``V`` and ``β`` are cvxpy Parameters, so a re-solve for new data reuses the canonicalisation
+    (the problem is DPP). Cached per shape; not safe to share between threads.
+    """
+    import cvxpy as cp
+
+    V = cp.Parameter((rows, cols), name="V")
+    beta = cp.Parameter(nonneg=True, name="beta")
+    X = cp.Variable((rows, cols), name="M")
+    # cvxpy's matrix "inf" norm is the largest absolute row sum, max(norm1(X, axis=1)).
+    problem = cp.Problem(cp.Minimize(cp.sum_squares(X - V)), [cp.norm(X, "inf") <= beta])
+    return problem, V, beta, X
+
+
+def _project_cvxpy(V: np.ndarray, beta: float) -> np.ndarray:
+    import cvxpy as cp
+
+    scale = float(np.abs(V).max())
+    if scale == 0.0:  # the origin is in the ball; scaling would divide by zero
+        return V.copy()
+    problem, V_par, beta_par, X = _cvxpy_problem(*V.shape)
+    V_par.value = V / scale  # solve the scaled problem: the tolerances become relative
+    beta_par.value = beta / scale
+    try:
+        with warnings.catch_warnings():  # an inaccurate solve raises SolverError below instead
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=cp.CLARABEL, **CVXPY_SOLVER_OPTIONS)
+    except cp.error.SolverError as exc:
+        raise SolverError(
+            f"Clarabel failed on the projection of a {V.shape} gain onto the β = {beta:g} ball "
+            f"({exc}); use method='exact', which needs no solver"
+        ) from exc
+    if problem.status != cp.OPTIMAL or X.value is None:
+        raise SolverError(
+            f"Clarabel returned status {problem.status!r} on the projection of a {V.shape} gain "
+            f"onto the β = {beta:g} ball; use method='exact', which needs no solver"
+        )
+    return np.asarray(X.value, dtype=float) * scale
+
+
+def project_linf_ball(M: Any, beta: float, *, method: str = "exact") -> np.ndarray:
+    """Project an FIR gain onto 𝓜 = {M : ‖M‖_{∞→∞} ≤ β} (paper eq. constraint-set).
+
+    Parameters
+    ----------
+    M : array_like
+        The point to project, typically the gradient step ``M_t − η ∇g(M_t)``: stacked form of
+        shape ``(nu, nx*H)`` (2-D) or per-lag form of shape ``(H, nu, nx)`` (3-D); see
+        :func:`induced_inf_norm` for the correspondence. The constraint couples all lags of one
+        row, so the per-lag form is projected through the stacked one.
+    beta : float
+        Radius ``β ≥ 0``. ``inf`` returns (a copy of) ``M`` unchanged; ``0`` returns zeros.
+    method : {"exact", "cvxpy", "radial"}, optional
+        ``"exact"`` (default): the Frobenius-nearest point, row-wise ℓ1-ball projection
+        (:func:`project_rows_l1`). ``"radial"``: the paper's ``β M / ‖M‖_{∞→∞}`` when
+        ``‖M‖_{∞→∞} > β`` (eq. projection-explicit) — feasible, not nearest in general.
+        ``"cvxpy"``: the nearest point computed by Clarabel via cvxpy (reference, slow).
+
+    Returns
+    -------
+    numpy.ndarray
+        A new array of the same shape as ``M``, never a view of it. Points already in 𝓜 are
+        returned unchanged by every method (up to solver tolerance for ``"cvxpy"``). The result
+        is feasible up to rounding (``"exact"``, ``"radial"``) or up to the solver's feasibility
+        tolerance (``"cvxpy"``); a certificate that needs strict feasibility must keep a margin.
+
+    Raises
+    ------
+    InputError
+        If ``M`` is not finite, ``beta`` is negative or NaN, or ``method`` is unknown.
+    DimensionError
+        If ``M`` is neither 2-D nor 3-D.
+    SolverError
+        If ``method="cvxpy"`` and the solver fails or does not report an optimal solution.
+
+    Notes
+    -----
+    With ``nu = 1`` and ``nx·H = 1`` (the paper's example) all methods reduce to
+    ``clip(M, -β, β)``. With several entries per row, ``"radial"`` shrinks every row by the same
+    factor, whereas ``"exact"`` soft-thresholds only the rows that violate the bound.
+
+    Examples
+    --------
+    >>> V = np.array([[3.0, 1.0], [0.5, 0.0]])
+    >>> project_linf_ball(V, 2.0)
+    array([[2. , 0. ],
+           [0.5, 0. ]])
+    >>> project_linf_ball(V, 2.0, method="radial")
+    array([[1.5 , 0.5 ],
+           [0.25, 0.  ]])
+    >>> project_linf_ball([[5.0]], 2.0, method="radial")  # nu = nx*H = 1: a clip
+    array([[2.]])
+    """
+    arr = _as_gain(M)
+    beta = check_nonnegative(beta, "beta", allow_inf=True)
+    check_options(method, "method", PROJECTION_METHODS)
+    if math.isinf(beta) or arr.size == 0:
+        return arr.copy()
+    if beta == 0.0:
+        return np.zeros_like(arr)
+    V = _to_stacked(arr)
+    if method == "exact":
+        out = project_rows_l1(V, beta)
+    elif method == "radial":
+        out = _project_radial(V, beta)
+    else:
+        out = _project_cvxpy(V, beta)
+    return _from_stacked(out, arr.shape)

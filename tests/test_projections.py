@@ -1,0 +1,267 @@
+"""Tests of robust_oco_cert.projections (SPEC §5; eqs. constraint-set, projection-explicit)."""
+
+from __future__ import annotations
+
+import cvxpy as cp
+import hypothesis.extra.numpy as hnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from robust_oco_cert import projections
+from robust_oco_cert.exceptions import DimensionError, InputError, SolverError
+from robust_oco_cert.projections import (
+    CVXPY_SOLVER_OPTIONS,
+    PROJECTION_METHODS,
+    induced_inf_norm,
+    project_linf_ball,
+    project_rows_l1,
+)
+
+#: exact vs cvxpy, worst entry relative to max|V| (Clarabel at 1e-12 on scaled data; measured
+#: worst 3e-7, at points with an entry exactly at the threshold).
+CVXPY_RTOL = 1e-6
+#: KKT residuals of the exact projection, relative to max(1, beta, max|V|) (rounding only).
+KKT_RTOL = 1e-12
+#: slack in "radial is never nearer than exact" (both distances computed in floating point).
+DIST_RTOL = 1e-12
+
+RANDOM_SHAPES = [(1, 1), (3, 1), (1, 7), (4, 6), (5, 50), (2, 200)]
+
+
+def assert_projection_kkt(V: np.ndarray, M: np.ndarray, beta: float) -> None:
+    """Check the optimality conditions of M = argmin ‖X − V‖_F s.t. every row has ‖x‖_1 ≤ β.
+
+    Row i inside the ball: M_i = V_i exactly. Row i outside: ‖M_i‖_1 = β and there is one
+    θ_i > 0 with V_ij − M_ij = θ_i sign(M_ij) on the support (so signs agree) and |V_ij| ≤ θ_i off
+    it (0 ∈ M_i − V_i + θ_i ∂‖M_i‖_1). These are necessary and sufficient for the projection.
+    """
+    tol = KKT_RTOL * max(1.0, beta, float(np.abs(V).max(initial=0.0)))
+    row_l1 = np.abs(M).sum(axis=1)
+    assert np.all(row_l1 <= beta + tol), "infeasible row"
+    for v, m, l1 in zip(V, M, row_l1, strict=True):
+        if np.abs(v).sum() <= beta:
+            np.testing.assert_array_equal(m, v)
+            continue
+        assert abs(l1 - beta) <= tol, "active row not on the boundary"
+        support = m != 0
+        if not support.any():  # M_i = 0 is optimal only if beta = 0 (up to rounding)
+            assert beta <= tol
+            continue
+        thresholds = (v - m)[support] * np.sign(m[support])
+        theta = float(np.median(thresholds))
+        assert theta > -tol
+        np.testing.assert_allclose(thresholds, theta, rtol=0, atol=tol)
+        np.testing.assert_array_equal(np.sign(m[support]), np.sign(v[support]))
+        assert np.all(np.abs(v[~support]) <= theta + tol)
+
+
+def random_step(rng: np.random.Generator, shape: tuple[int, int]) -> tuple[np.ndarray, float]:
+    """A random matrix and a beta that makes about half the rows active."""
+    V = rng.normal(size=shape) * rng.uniform(0.1, 10.0)
+    beta = float(np.median(np.abs(V).sum(axis=1))) * rng.uniform(0.5, 1.0)
+    return V, beta
+
+
+# ---------------------------------------------------------------------------------- the norm
+
+
+def test_induced_inf_norm_is_max_abs_row_sum():
+    # hand computation: rows sum to |1| + |-2| = 3 and 0.5 + 0.5 = 1
+    assert induced_inf_norm([[1.0, -2.0], [0.5, 0.5]]) == 3.0
+    assert induced_inf_norm(np.zeros((0, 3))) == 0.0
+
+
+def test_induced_inf_norm_matches_numpy_and_cvxpy():
+    rng = np.random.default_rng(0)
+    for shape in RANDOM_SHAPES:
+        V = rng.normal(size=shape)
+        ours = induced_inf_norm(V)
+        assert ours == pytest.approx(np.linalg.norm(V, np.inf), rel=1e-15)
+        # the cvxpy method relies on norm(X, "inf") being this same norm for every shape
+        assert cp.norm(cp.Constant(V), "inf").value == pytest.approx(ours, rel=1e-12)
+
+
+def test_stacked_and_per_lag_forms_agree():
+    rng = np.random.default_rng(1)
+    H, nu, nx = 4, 2, 3
+    per_lag = rng.normal(size=(H, nu, nx))
+    stacked = np.hstack(list(per_lag))  # [M^[0] ... M^[H-1]], SPEC §1
+    assert induced_inf_norm(per_lag) == pytest.approx(induced_inf_norm(stacked), rel=1e-15)
+    beta = 0.5 * induced_inf_norm(stacked)
+    for method in PROJECTION_METHODS:
+        out3 = project_linf_ball(per_lag, beta, method=method)
+        out2 = project_linf_ball(stacked, beta, method=method)
+        assert out3.shape == (H, nu, nx)
+        np.testing.assert_allclose(np.hstack(list(out3)), out2, rtol=0, atol=1e-12)
+
+
+# -------------------------------------------------------------------- special values and errors
+
+
+@pytest.mark.parametrize("method", PROJECTION_METHODS)
+def test_beta_inf_is_identity_and_beta_zero_gives_zeros(method):
+    V = np.array([[3.0, -1.0], [0.2, 0.1]])
+    out = project_linf_ball(V, np.inf, method=method)
+    np.testing.assert_array_equal(out, V)
+    assert not np.shares_memory(out, V)
+    zeros = project_linf_ball(V, 0.0, method=method)
+    np.testing.assert_array_equal(zeros, np.zeros_like(V))
+
+
+@pytest.mark.parametrize("method", ["exact", "radial"])
+def test_points_inside_are_returned_unchanged_as_a_copy(method):
+    V = np.array([[0.5, -0.25], [0.1, 0.0]])
+    out = project_linf_ball(V, 1.0, method=method)
+    np.testing.assert_array_equal(out, V)
+    assert not np.shares_memory(out, V)
+
+
+@pytest.mark.parametrize("method", PROJECTION_METHODS)
+def test_scalar_case_is_a_clip_for_every_method(method):
+    # nu = 1 and nx*H = 1, the paper's numerical example: all three projections are clip(v, ±β)
+    for v in (-5.0, -0.3, 0.0, 0.7, 2.0, 9.0):
+        out = project_linf_ball([[v]], 2.0, method=method)
+        assert out.shape == (1, 1)
+        assert out[0, 0] == pytest.approx(np.clip(v, -2.0, 2.0), abs=CVXPY_RTOL * abs(v))
+
+
+def test_methods_differ_with_several_entries_or_rows():
+    # one row, two entries (H = 2): exact soft-thresholds, radial shrinks uniformly
+    V = np.array([[3.0, 1.0]])
+    np.testing.assert_allclose(project_linf_ball(V, 2.0), [[2.0, 0.0]])
+    np.testing.assert_allclose(project_linf_ball(V, 2.0, method="radial"), [[1.5, 0.5]])
+    # two rows, one entry each (MIMO, nx*H = 1): exact clips only the violating row
+    W = np.array([[4.0], [1.0]])
+    np.testing.assert_allclose(project_linf_ball(W, 2.0), [[2.0], [1.0]])
+    np.testing.assert_allclose(project_linf_ball(W, 2.0, method="radial"), [[2.0], [0.5]])
+
+
+def test_radial_is_the_paper_formula():
+    rng = np.random.default_rng(2)
+    V = rng.normal(size=(3, 8))
+    beta = 0.4 * induced_inf_norm(V)
+    expected = beta * V / induced_inf_norm(V)  # eq. projection-explicit
+    np.testing.assert_allclose(project_linf_ball(V, beta, method="radial"), expected, rtol=1e-15)
+
+
+def test_bad_inputs_raise():
+    V = np.ones((2, 2))
+    with pytest.raises(InputError, match="beta must be nonnegative; found -1.0"):
+        project_linf_ball(V, -1.0)
+    with pytest.raises(InputError, match="beta must be a real number; found NaN"):
+        project_linf_ball(V, float("nan"))
+    with pytest.raises(InputError, match="method must be one of"):
+        project_linf_ball(V, 1.0, method="nearest")
+    with pytest.raises(DimensionError, match=r"\(nu, nx\*H\).*found shape \(4,\)"):
+        project_linf_ball(np.ones(4), 1.0)
+    with pytest.raises(DimensionError, match=r"found shape \(1, 1, 1, 1\)"):
+        induced_inf_norm(np.ones((1, 1, 1, 1)))
+    with pytest.raises(InputError, match="M must contain only finite values"):
+        project_linf_ball([[np.inf]], 1.0)
+
+
+# --------------------------------------------------------------------------- exact vs cvxpy
+
+
+@pytest.mark.parametrize("shape", RANDOM_SHAPES)
+def test_exact_agrees_with_cvxpy(shape):
+    rng = np.random.default_rng(1000 * shape[0] + shape[1])
+    for trial in range(4):
+        V, beta = random_step(rng, shape)
+        if trial == 0:  # degenerate: the largest row exactly on the boundary
+            beta = induced_inf_norm(V)
+        exact = project_linf_ball(V, beta)
+        ref = project_linf_ball(V, beta, method="cvxpy")
+        np.testing.assert_allclose(exact, ref, rtol=0, atol=CVXPY_RTOL * np.abs(V).max())
+
+
+@pytest.mark.parametrize("shape", RANDOM_SHAPES + [(20, 500)])
+def test_exact_satisfies_kkt(shape):
+    rng = np.random.default_rng(sum(shape))
+    for _ in range(5):
+        V, beta = random_step(rng, shape)
+        assert_projection_kkt(V, project_linf_ball(V, beta), beta)
+
+
+def test_exact_kkt_with_ties_and_zeros():
+    V = np.array([[1.0, 1.0, 1.0, 0.0], [2.0, -2.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]])
+    for beta in (0.5, 1.0, 2.9, 3.0):
+        assert_projection_kkt(V, project_linf_ball(V, beta), beta)
+    # closed form: three equal entries, radius 1.5 -> each shrinks to 0.5
+    np.testing.assert_allclose(project_rows_l1(V[:1], 1.5), [[0.5, 0.5, 0.5, 0.0]])
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    V=hnp.arrays(
+        float,
+        hnp.array_shapes(min_dims=2, max_dims=2, min_side=1, max_side=12),
+        elements=st.floats(-10, 10, allow_nan=False, width=64),
+    ),
+    beta=st.floats(0.0, 30.0),
+)
+def test_exact_kkt_property(V, beta):
+    assert_projection_kkt(V, project_linf_ball(V, beta), beta)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    V=hnp.arrays(
+        float,
+        hnp.array_shapes(min_dims=2, max_dims=2, min_side=1, max_side=12),
+        elements=st.floats(-10, 10, allow_nan=False, width=64),
+    ),
+    beta=st.floats(0.0, 30.0),
+)
+def test_radial_feasible_and_never_nearer_than_exact(V, beta):
+    exact = project_linf_ball(V, beta)
+    radial = project_linf_ball(V, beta, method="radial")
+    scale = max(1.0, beta)
+    assert induced_inf_norm(radial) <= beta + KKT_RTOL * scale
+    d_exact = np.linalg.norm(exact - V)
+    d_radial = np.linalg.norm(radial - V)
+    assert d_radial >= d_exact - DIST_RTOL * max(scale, float(np.linalg.norm(V)))
+
+
+def test_project_rows_l1_matches_public_function():
+    rng = np.random.default_rng(3)
+    V, beta = random_step(rng, (6, 9))
+    np.testing.assert_array_equal(project_rows_l1(V, beta), project_linf_ball(V, beta))
+
+
+# -------------------------------------------------------------------------------- cvxpy path
+
+
+def test_cvxpy_problem_is_cached_and_not_recanonicalised():
+    rng = np.random.default_rng(4)
+    problem = projections._cvxpy_problem(3, 5)[0]
+    V, beta = random_step(rng, (3, 5))
+    project_linf_ball(V, beta, method="cvxpy")
+    program = problem._cache.param_prog
+    assert program is not None
+    W, gamma = random_step(rng, (3, 5))
+    out = project_linf_ball(W, gamma, method="cvxpy")
+    assert projections._cvxpy_problem(3, 5)[0] is problem
+    assert problem._cache.param_prog is program  # DPP: the canonicalisation was reused
+    np.testing.assert_allclose(out, project_rows_l1(W, gamma), atol=CVXPY_RTOL * np.abs(W).max())
+
+
+def test_cvxpy_failure_raises_our_error_from_cvxpys(monkeypatch):
+    problem = projections._cvxpy_problem(2, 2)[0]
+
+    def failing_solve(*args, **kwargs):
+        raise cp.error.SolverError("Solver 'CLARABEL' failed.")
+
+    monkeypatch.setattr(problem, "solve", failing_solve)
+    with pytest.raises(SolverError, match="use method='exact'") as info:
+        project_linf_ball(np.ones((2, 2)), 1.0, method="cvxpy")
+    assert isinstance(info.value.__cause__, cp.error.SolverError)
+
+
+def test_cvxpy_inaccurate_status_raises(monkeypatch):
+    monkeypatch.setitem(CVXPY_SOLVER_OPTIONS, "max_iter", 1)
+    V = np.random.default_rng(5).normal(size=(3, 4))
+    with pytest.raises(SolverError, match="status 'user_limit'"):
+        project_linf_ball(V, 0.5, method="cvxpy")
