@@ -6,6 +6,7 @@ Rejection" (arXiv:2405.07037).
 
 from __future__ import annotations
 
+from .examples import lai_seiler
 from .exceptions import (
     CertificateFormatError,
     ContinuousTimeError,
@@ -17,6 +18,15 @@ from .exceptions import (
     RobustOCOError,
     SolverError,
     UnstableSystemError,
+)
+from .lft import (
+    Baseline,
+    DeltaLoop,
+    Estimator,
+    Interconnection,
+    as_baseline,
+    build_lft,
+    closed_loop_with_delta,
 )
 from .projections import (
     PROJECTION_METHODS,
@@ -49,4 +59,12 @@ __all__ = [
     "induced_inf_norm",
     "project_linf_ball",
     "project_rows_l1",
+    "Baseline",
+    "DeltaLoop",
+    "Estimator",
+    "Interconnection",
+    "as_baseline",
+    "build_lft",
+    "closed_loop_with_delta",
+    "lai_seiler",
 ]

@@ -1,0 +1,769 @@
+"""The LFT ``P`` of the OCO feedback loop (paper Section III-A), built in state space.
+
+The feedback system of Figures 1-2 of Lai & Seiler (plant ``G``, estimator ``E(z)``, baseline
+controller, uncertainty ``Delta`` and the time-varying FIR ``M_LTV``) is rearranged into the upper
+LFT ``F_U(P, Gamma)`` with ``Gamma = diag(Delta, M_LTV)`` closed around the upper channels of ``P``:
+
+* states ``[x; x^e; x_K]`` (plant, estimator, baseline-controller states),
+* inputs ``[q; u_oco; d]`` (sizes ``nu, nu, nu``),
+* outputs ``[p; w_hat; x]`` (sizes ``nu, nx, nx``).
+
+Everything here is assembled directly from the state-space data (no transfer-function algebra,
+no ``minreal``), so the realization is exactly the one written in the paper, extended by the
+states of an LTI baseline ``K(z)`` when one is given.
+
+Sign convention of the baseline. The baseline control is ``u_base = -K x`` for a static gain
+(eq. (baseline)). For an LTI baseline ``K(z)`` the *controller's output* is ``y_K = K(z) x`` and
+the control is its negative, ``u_base = -y_K``; a static ``K`` is the special case of a
+``K(z)`` with no states and feedthrough ``K``. The applied input is ``u = u_base + u_oco``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ._validation import as_finite_array, as_matrix
+from .exceptions import DimensionError, InputError, NotStabilizingError, UnstableSystemError
+from .systems import STABILITY_MARGIN, DiscreteSystem, as_system
+
+__all__ = [
+    "Estimator",
+    "Baseline",
+    "as_baseline",
+    "Interconnection",
+    "build_lft",
+    "DeltaLoop",
+    "closed_loop_with_delta",
+    "INPUT_CHANNELS",
+    "OUTPUT_CHANNELS",
+    "LOOP_INPUT_CHANNELS",
+    "LOOP_OUTPUT_CHANNELS",
+    "WELL_POSEDNESS_MAX_COND",
+]
+
+#: Input channels of ``P`` in order (SPEC section 2).
+INPUT_CHANNELS: tuple[str, ...] = ("q", "u_oco", "d")
+#: Output channels of ``P`` in order (SPEC section 2).
+OUTPUT_CHANNELS: tuple[str, ...] = ("p", "w_hat", "x")
+#: Input channels of the loop with ``Delta`` absorbed (:func:`closed_loop_with_delta`).
+LOOP_INPUT_CHANNELS: tuple[str, ...] = ("u_oco", "d")
+#: Output channels of the loop with ``Delta`` absorbed (:func:`closed_loop_with_delta`).
+LOOP_OUTPUT_CHANNELS: tuple[str, ...] = ("w_hat", "x", "p")
+
+#: The loop ``q = Delta p`` is treated as ill-posed when the condition number of
+#: ``I - D_Delta D_pq`` exceeds this value.
+WELL_POSEDNESS_MAX_COND = 1e12
+
+
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    out = np.array(arr, dtype=float, copy=True)
+    out.setflags(write=False)
+    return out
+
+
+def _dominant_eigenvalue(A: np.ndarray) -> complex | None:
+    """Eigenvalue of largest modulus if it lies outside ``rho < 1 - STABILITY_MARGIN``."""
+    if A.size == 0:
+        return None
+    eig = np.linalg.eigvals(A)
+    k = int(np.argmax(np.abs(eig)))
+    return complex(eig[k]) if abs(eig[k]) >= 1.0 - STABILITY_MARGIN else None
+
+
+def _fmt_eig(lam: complex) -> str:
+    if abs(lam.imag) <= 1e-14 * max(1.0, abs(lam)):
+        return f"{lam.real:.6g}"
+    return f"{lam.real:.6g}{lam.imag:+.6g}j"
+
+
+def _combine_dt(first: float | bool, second: float | bool, what: str) -> float | bool:
+    if isinstance(first, bool):
+        return second
+    if isinstance(second, bool) or first == second:
+        return first
+    raise InputError(f"{what}: sampling times differ ({first!r} vs {second!r})")
+
+
+def _matrix_dict(**mats: np.ndarray) -> dict[str, Any]:
+    return {k: np.asarray(v).tolist() for k, v in mats.items()}
+
+
+# --------------------------------------------------------------------------------------------
+# Estimator E(z), eq. (estimator)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Estimator:
+    """LTI disturbance estimator ``E(z)`` of eq. (estimator).
+
+    ``x^e_{t+1} = Ae x^e_t + Be1 x_t + Be2 u_t``,  ``w_hat_t = Ce x^e_t + De1 x_t + De2 u_t``,
+    where ``u_t`` is the input applied to the plant at time ``t`` (baseline plus OCO term).
+
+    Parameters
+    ----------
+    Ae, Be1, Be2, Ce, De1, De2 : array_like
+        Shapes ``(ne, ne)``, ``(ne, nx)``, ``(ne, nu)``, ``(nx, ne)``, ``(nx, nx)``, ``(nx, nu)``.
+        ``ne = 0`` (a static estimator) is allowed. ``Ae`` must be Schur stable.
+
+    Raises
+    ------
+    DimensionError
+        If the shapes are inconsistent.
+    UnstableSystemError
+        If ``Ae`` has an eigenvalue of modulus ``>= 1 - STABILITY_MARGIN`` (named in the message).
+
+    Examples
+    --------
+    >>> E = Estimator.one_step([[0.9]], [[0.1]])
+    >>> E
+    Estimator(ne=1, nx=1, nu=1, rho(Ae)=0)
+    >>> E.Be1, E.Be2
+    (array([[-0.9]]), array([[-0.1]]))
+    """
+
+    Ae: np.ndarray
+    Be1: np.ndarray
+    Be2: np.ndarray
+    Ce: np.ndarray
+    De1: np.ndarray
+    De2: np.ndarray
+
+    def __post_init__(self) -> None:
+        De1 = as_matrix(self.De1, "De1")
+        nx = De1.shape[0]
+        if De1.shape != (nx, nx):
+            raise DimensionError(f"De1 must be square (nx x nx); found shape {De1.shape}")
+        De2 = as_matrix(self.De2, "De2", shape=(nx, None))
+        nu = De2.shape[1]
+        Ae = _as_block(self.Ae, "Ae", None, None)
+        ne = Ae.shape[0]
+        if Ae.shape != (ne, ne):
+            raise DimensionError(f"Ae must be square; found shape {Ae.shape}")
+        Be1 = _as_block(self.Be1, "Be1", ne, nx)
+        Be2 = _as_block(self.Be2, "Be2", ne, nu)
+        Ce = _as_block(self.Ce, "Ce", nx, ne)
+        lam = _dominant_eigenvalue(Ae)
+        if lam is not None:
+            raise UnstableSystemError(
+                f"estimator matrix Ae is not Schur stable: eigenvalue {_fmt_eig(lam)} has modulus "
+                f"{abs(lam):.12g} >= 1 - {STABILITY_MARGIN:g}"
+            )
+        for name, value in (
+            ("Ae", Ae), ("Be1", Be1), ("Be2", Be2), ("Ce", Ce), ("De1", De1), ("De2", De2)
+        ):
+            object.__setattr__(self, name, _frozen(value))
+
+    @classmethod
+    def one_step(cls, A: Any, B: Any) -> Estimator:
+        """Return the paper's one-step reconstruction, eq. (what).
+
+        ``w_hat_t = x_t - A x_{t-1} - B u_{t-1}``, where ``u_{t-1}`` is the input actually applied
+        at the previous step, realised as ``Ae = 0``, ``Be1 = -A``, ``Be2 = -B``, ``Ce = I``,
+        ``De1 = I``, ``De2 = 0`` (estimator state ``x^e_t = -A x_{t-1} - B u_{t-1}``). With
+        ``Delta = 0`` it reconstructs ``w_hat_t = B d_{t-1}`` exactly.
+
+        Parameters
+        ----------
+        A : array_like, shape (nx, nx)
+            Nominal plant state matrix (scalar for ``nx = 1``).
+        B : array_like, shape (nx, nu)
+            Nominal plant input matrix.
+        """
+        A_, B_ = _plant_matrices(A, B)
+        nx, nu = B_.shape
+        return cls(
+            Ae=np.zeros((nx, nx)), Be1=-A_, Be2=-B_,
+            Ce=np.eye(nx), De1=np.eye(nx), De2=np.zeros((nx, nu)),
+        )
+
+    @property
+    def nstates(self) -> int:
+        """Number of estimator states ``ne``."""
+        return int(self.Ae.shape[0])
+
+    @property
+    def nx(self) -> int:
+        """Plant state dimension the estimator is built for (``w_hat`` has ``nx`` entries)."""
+        return int(self.De1.shape[0])
+
+    @property
+    def nu(self) -> int:
+        """Plant input dimension the estimator is built for."""
+        return int(self.De2.shape[1])
+
+    def check_dimensions(self, nx: int, nu: int) -> None:
+        """Raise :class:`DimensionError` unless the estimator fits a plant with ``(nx, nu)``."""
+        if self.nx != nx:
+            raise DimensionError(
+                f"estimator has the wrong state dimension; expected nx = {nx} (rows of De1) "
+                f"instead of {self.nx}"
+            )
+        if self.nu != nu:
+            raise DimensionError(
+                f"estimator has the wrong input dimension; expected nu = {nu} (columns of De2) "
+                f"instead of {self.nu}"
+            )
+
+    def as_system(self) -> DiscreteSystem:
+        """``E(z)`` as a system from ``[x; u]`` to ``w_hat``."""
+        return DiscreteSystem(
+            self.Ae, np.hstack([self.Be1, self.Be2]), self.Ce, np.hstack([self.De1, self.De2])
+        )
+
+    def __repr__(self) -> str:
+        rho = float(np.max(np.abs(np.linalg.eigvals(self.Ae)))) if self.nstates else 0.0
+        return (
+            f"Estimator(ne={self.nstates}, nx={self.nx}, nu={self.nu}, rho(Ae)={rho:.6g})"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the matrices as nested lists (JSON-ready)."""
+        return _matrix_dict(
+            Ae=self.Ae, Be1=self.Be1, Be2=self.Be2, Ce=self.Ce, De1=self.De1, De2=self.De2
+        )
+
+
+def _as_block(value: Any, name: str, rows: int | None, cols: int | None) -> np.ndarray:
+    """Like :func:`as_matrix` but keeps empty blocks of the expected shape."""
+    arr = as_finite_array(value, name)
+    if arr.size == 0:
+        shape = arr.shape if arr.ndim == 2 else (0, 0)
+        r = shape[0] if rows is None else rows
+        c = shape[1] if cols is None else cols
+        if r * c != 0:
+            raise DimensionError(f"{name} is empty; expected shape {(r, c)}")
+        return np.zeros((r, c))
+    return as_matrix(value, name, shape=(rows, cols))
+
+
+def _plant_matrices(A: Any, B: Any) -> tuple[np.ndarray, np.ndarray]:
+    A_ = as_matrix(A, "A")
+    nx = A_.shape[0]
+    if A_.shape != (nx, nx):
+        raise DimensionError(f"A must be square (nx x nx); found shape {A_.shape}")
+    if nx == 0:
+        raise DimensionError("A must have at least one state; found shape (0, 0)")
+    B_ = as_matrix(B, "B", shape=(nx, None))
+    if B_.shape[1] == 0:
+        raise DimensionError(f"B must have at least one column (input); found shape {B_.shape}")
+    return A_, B_
+
+
+# --------------------------------------------------------------------------------------------
+# Baseline controller, eq. (baseline)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Baseline:
+    """Baseline controller ``u_base = -K(z) x`` (eq. (baseline), extended to LTI ``K(z)``).
+
+    Parameters
+    ----------
+    system : DiscreteSystem
+        The controller ``K(z)`` with ``nx`` inputs (the measured state ``x``) and ``nu`` outputs
+        ``y_K = K(z) x``. The control is the *negative* of its output, ``u_base = -y_K``, so a
+        static gain ``K`` (no states, feedthrough ``K``) gives ``u_base = -K x`` as in the paper.
+
+    Examples
+    --------
+    >>> as_baseline(0.15, nx=1, nu=1)
+    Baseline(static, nx=1, nu=1, K=[[0.15]])
+    """
+
+    system: DiscreteSystem
+
+    @property
+    def is_static(self) -> bool:
+        """``True`` when ``K`` has no states (a static gain)."""
+        return self.system.nstates == 0
+
+    @property
+    def nstates(self) -> int:
+        """Number of controller states ``nK``."""
+        return self.system.nstates
+
+    @property
+    def gain(self) -> np.ndarray:
+        """The static gain ``K`` (``nu x nx``); for ``K(z)`` its DC gain ``K(1)``."""
+        S = self.system
+        if self.is_static:
+            return S.D
+        try:
+            return S.D + S.C @ np.linalg.solve(np.eye(S.nstates) - S.A, S.B)
+        except np.linalg.LinAlgError as exc:
+            raise InputError("K(z) has a pole at z = 1; its DC gain is infinite") from exc
+
+    def __repr__(self) -> str:
+        S = self.system
+        if self.is_static:
+            return f"Baseline(static, nx={S.ninputs}, nu={S.noutputs}, K={S.D.tolist()})"
+        return f"Baseline(K(z), nstates={S.nstates}, nx={S.ninputs}, nu={S.noutputs})"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the controller matrices as nested lists (JSON-ready)."""
+        S = self.system
+        return {"static": self.is_static, **_matrix_dict(A=S.A, B=S.B, C=S.C, D=S.D)}
+
+
+def as_baseline(K: Any, *, nx: int, nu: int) -> Baseline:
+    """Interpret ``K`` as the baseline controller of a plant with ``nx`` states and ``nu`` inputs.
+
+    Parameters
+    ----------
+    K : Baseline, array_like or system
+        A static gain (``nu x nx`` matrix; a scalar when ``nx = nu = 1``) giving
+        ``u_base = -K x``, or a discrete LTI controller ``K(z)`` in any form :func:`as_system`
+        accepts (``DiscreteSystem``, tuple ``(A, B, C, D)``, python-control or scipy discrete
+        system), with ``nx`` inputs and ``nu`` outputs, giving ``u_base = -K(z) x``.
+    nx, nu : int
+        Plant dimensions.
+
+    Raises
+    ------
+    DimensionError
+        If ``K`` does not map ``nx`` states to ``nu`` inputs.
+    """
+    if isinstance(K, Baseline):
+        S = K.system
+    else:
+        S = as_system(K, "K")
+    if S.ninputs != nx or S.noutputs != nu:
+        raise DimensionError(
+            f"K must map the nx = {nx} plant states to nu = {nu} inputs (shape {(nu, nx)}); "
+            f"found {S.noutputs} outputs and {S.ninputs} inputs"
+        )
+    return K if isinstance(K, Baseline) else Baseline(S)
+
+
+# --------------------------------------------------------------------------------------------
+# The interconnection P
+# --------------------------------------------------------------------------------------------
+
+
+def _slices(sizes: tuple[int, ...], names: tuple[str, ...]) -> dict[str, slice]:
+    out, start = {}, 0
+    for name, size in zip(names, sizes, strict=True):
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+def _index(slices: dict[str, slice], name: str, kind: str) -> slice:
+    aliases = {"what": "w_hat", "w": "w_hat", "uoco": "u_oco"}
+    key = aliases.get(name, name)
+    if key not in slices:
+        raise InputError(f"unknown {kind} channel {name!r}; expected one of {tuple(slices)}")
+    return slices[key]
+
+
+@dataclass(frozen=True, eq=False)
+class Interconnection:
+    """The LTI part ``P`` of the OCO loop and its channel partition (paper Section III-A).
+
+    ``P`` has states ``[x; x^e; x_K]``, inputs ``[q; u_oco; d]`` and outputs ``[p; w_hat; x]``
+    (SPEC section 2). Build it with :func:`build_lft`.
+
+    Attributes
+    ----------
+    P : DiscreteSystem
+        The full interconnection.
+    A, B : ndarray
+        Nominal plant matrices.
+    estimator : Estimator
+        The estimator ``E(z)``.
+    baseline : Baseline
+        The baseline controller (``u_base = -K(z) x``).
+    """
+
+    P: DiscreteSystem
+    A: np.ndarray
+    B: np.ndarray
+    estimator: Estimator
+    baseline: Baseline
+    _in: dict[str, slice] = field(init=False, repr=False)
+    _out: dict[str, slice] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        nx, nu = self.B.shape
+        object.__setattr__(self, "_in", _slices((nu, nu, nu), INPUT_CHANNELS))
+        object.__setattr__(self, "_out", _slices((nu, nx, nx), OUTPUT_CHANNELS))
+
+    # dimensions -----------------------------------------------------------------------------
+    @property
+    def nx(self) -> int:
+        """Plant state dimension."""
+        return int(self.B.shape[0])
+
+    @property
+    def nu(self) -> int:
+        """Plant input dimension."""
+        return int(self.B.shape[1])
+
+    @property
+    def input_slices(self) -> dict[str, slice]:
+        """Column slices of ``P`` for ``q``, ``u_oco``, ``d``."""
+        return dict(self._in)
+
+    @property
+    def output_slices(self) -> dict[str, slice]:
+        """Row slices of ``P`` for ``p``, ``w_hat``, ``x``."""
+        return dict(self._out)
+
+    @property
+    def state_slices(self) -> dict[str, slice]:
+        """Slices of ``P``'s state for the plant ``x``, estimator ``xe`` and controller ``xK``."""
+        return _slices(
+            (self.nx, self.estimator.nstates, self.baseline.nstates), ("x", "xe", "xK")
+        )
+
+    # index sets of P11 used by the D-scales (SPEC section 4) --------------------------------
+    @property
+    def R1(self) -> np.ndarray:
+        """Rows of ``P11`` belonging to ``p`` (``nu`` rows)."""
+        return np.arange(self.nu)
+
+    @property
+    def R2(self) -> np.ndarray:
+        """Rows of ``P11`` belonging to ``w_hat`` (``nx`` rows)."""
+        return np.arange(self.nu, self.nu + self.nx)
+
+    @property
+    def C1(self) -> np.ndarray:
+        """Columns of ``P11`` belonging to ``q`` (``nu`` columns)."""
+        return np.arange(self.nu)
+
+    @property
+    def C2(self) -> np.ndarray:
+        """Columns of ``P11`` belonging to ``u_oco`` (``nu`` columns)."""
+        return np.arange(self.nu, 2 * self.nu)
+
+    # sub-systems ----------------------------------------------------------------------------
+    def block(self, output: str, input: str) -> DiscreteSystem:
+        """Sub-system of ``P`` from channel ``input`` to channel ``output``.
+
+        Parameters
+        ----------
+        output : {"p", "w_hat", "x"}
+        input : {"q", "u_oco", "d"}
+
+        Examples
+        --------
+        >>> lft = build_lft(0.9, 0.1, 0.15)
+        >>> lft.block("w_hat", "q").noutputs
+        1
+        """
+        r = _index(self._out, output, "output")
+        c = _index(self._in, input, "input")
+        return self.P[r, c]
+
+    @property
+    def P11(self) -> DiscreteSystem:
+        """``[q; u_oco] -> [p; w_hat]``: the block closed by ``Gamma = diag(Delta, M_LTV)``."""
+        return self.P[: self.nu + self.nx, : 2 * self.nu]
+
+    @property
+    def P12(self) -> DiscreteSystem:
+        """``d -> [p; w_hat]``."""
+        return self.P[: self.nu + self.nx, 2 * self.nu :]
+
+    @property
+    def P21(self) -> DiscreteSystem:
+        """``[q; u_oco] -> x``."""
+        return self.P[self.nu + self.nx :, : 2 * self.nu]
+
+    @property
+    def P22(self) -> DiscreteSystem:
+        """``d -> x``."""
+        return self.P[self.nu + self.nx :, 2 * self.nu :]
+
+    @property
+    def spectral_radius(self) -> float:
+        """Spectral radius of ``P``'s state matrix (``< 1`` by construction)."""
+        return self.P.spectral_radius
+
+    def __repr__(self) -> str:
+        nk = self.baseline.nstates
+        kind = "static K" if self.baseline.is_static else f"K(z) with {nk} states"
+        return (
+            f"Interconnection(nx={self.nx}, nu={self.nu}, ne={self.estimator.nstates}, {kind}, "
+            f"P: {self.P.nstates} states, inputs [q;u_oco;d] = {[self.nu] * 3}, "
+            f"outputs [p;w_hat;x] = {[self.nu, self.nx, self.nx]}, rho={self.spectral_radius:.6g})"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return plant, estimator, baseline and ``P`` as JSON-ready data."""
+        P = self.P
+        return {
+            "plant": _matrix_dict(A=self.A, B=self.B),
+            "estimator": self.estimator.to_dict(),
+            "baseline": self.baseline.to_dict(),
+            "P": _matrix_dict(A=P.A, B=P.B, C=P.C, D=P.D),
+            "inputs": {k: [s.start, s.stop] for k, s in self._in.items()},
+            "outputs": {k: [s.start, s.stop] for k, s in self._out.items()},
+            "spectral_radius": self.spectral_radius,
+        }
+
+
+def build_lft(A: Any, B: Any, K: Any, *, estimator: Estimator | None = None) -> Interconnection:
+    """Build the interconnection ``P`` of paper Section III-A in state space.
+
+    With the baseline ``K(z) = (AK, BK, CK, DK)`` (a static gain is ``DK = K`` with no states)
+    and ``u = -(CK x_K + DK x) + u_oco``, ``p = u + d``, ``v = p + q``:
+
+    .. code-block:: text
+
+        x+   = (A - B DK) x              - B CK x_K   + B q + B u_oco + B d
+        x^e+ = (Be1 - Be2 DK) x + Ae x^e - Be2 CK x_K       + Be2 u_oco
+        x_K+ = BK x                      + AK x_K
+        p    = -DK x                     - CK x_K           + u_oco + d
+        w    = (De1 - De2 DK) x + Ce x^e - De2 CK x_K       + De2 u_oco
+        x    = x
+
+    which for a static ``K`` is exactly the matrix of Section III-A (SPEC section 2).
+
+    Parameters
+    ----------
+    A : array_like, shape (nx, nx)
+        Nominal plant state matrix, eq. (nominal-plant).
+    B : array_like, shape (nx, nu)
+        Nominal plant input matrix.
+    K : array_like or system
+        Baseline controller, see :func:`as_baseline`: a static gain (``u_base = -K x``) or an
+        LTI ``K(z)`` acting on ``x`` (``u_base = -K(z) x``; its states join ``P``).
+    estimator : Estimator, optional
+        ``E(z)`` of eq. (estimator); default :meth:`Estimator.one_step` ``(A, B)``, eq. (what).
+
+    Returns
+    -------
+    Interconnection
+
+    Raises
+    ------
+    DimensionError
+        On inconsistent shapes.
+    NotStabilizingError
+        If ``K`` does not stabilise the nominal plant (``A - BK``, or for ``K(z)`` the closed
+        loop of plant and controller); the message names the offending eigenvalue.
+    UnstableSystemError
+        If the estimator is unstable (raised when the :class:`Estimator` is constructed).
+
+    Examples
+    --------
+    >>> lft = build_lft(0.9, 0.1, 0.15)
+    >>> lft.P.nstates, lft.P.ninputs, lft.P.noutputs
+    (2, 3, 3)
+    >>> float(lft.P.A[0, 0])  # A - B K
+    0.885
+    """
+    A_, B_ = _plant_matrices(A, B)
+    nx, nu = B_.shape
+    E = Estimator.one_step(A_, B_) if estimator is None else estimator
+    if not isinstance(E, Estimator):
+        raise InputError(f"estimator must be an Estimator; found {type(E).__name__}")
+    E.check_dimensions(nx, nu)
+    base = as_baseline(K, nx=nx, nu=nu)
+    S = base.system
+    AK, BK, CK, DK = S.A, S.B, S.C, S.D
+    ne, nk = E.nstates, S.nstates
+
+    # Plant + baseline loop first: its eigenvalues are those of P apart from eig(Ae).
+    A_loop = np.block([[A_ - B_ @ DK, -B_ @ CK], [BK, AK]])
+    lam = _dominant_eigenvalue(A_loop)
+    if lam is not None:
+        what = "A - B K" if base.is_static else "the closed loop of the plant (A, B) and K(z)"
+        raise NotStabilizingError(
+            f"K does not stabilise the nominal plant: eigenvalue {_fmt_eig(lam)} of {what} has "
+            f"modulus {abs(lam):.12g} >= 1 - {STABILITY_MARGIN:g}"
+        )
+
+    Z = np.zeros
+    Ap = np.block([
+        [A_ - B_ @ DK, Z((nx, ne)), -B_ @ CK],
+        [E.Be1 - E.Be2 @ DK, E.Ae, -E.Be2 @ CK],
+        [BK, Z((nk, ne)), AK],
+    ])
+    Bp = np.block([
+        [B_, B_, B_],
+        [Z((ne, nu)), E.Be2, Z((ne, nu))],
+        [Z((nk, nu)), Z((nk, nu)), Z((nk, nu))],
+    ])
+    Cp = np.block([
+        [-DK, Z((nu, ne)), -CK],
+        [E.De1 - E.De2 @ DK, E.Ce, -E.De2 @ CK],
+        [np.eye(nx), Z((nx, ne)), Z((nx, nk))],
+    ])
+    Dp = np.block([
+        [Z((nu, nu)), np.eye(nu), np.eye(nu)],
+        [Z((nx, nu)), E.De2, Z((nx, nu))],
+        [Z((nx, nu)), Z((nx, nu)), Z((nx, nu))],
+    ])
+    P = DiscreteSystem(Ap, Bp, Cp, Dp, S.dt)
+    return Interconnection(P=P, A=_frozen(A_), B=_frozen(B_), estimator=E, baseline=base)
+
+
+# --------------------------------------------------------------------------------------------
+# Absorbing a known Delta: the loop with the true plant G (I + Delta)
+# --------------------------------------------------------------------------------------------
+
+
+def _close_upper(
+    P: DiscreteSystem, Delta: DiscreteSystem, nz: int, nw: int
+) -> DiscreteSystem:
+    """Upper LFT ``F_U(P, Delta)`` in state space: close ``q = Delta p`` around P's first channels.
+
+    ``P`` maps ``[q; w]`` (first ``nw`` inputs are ``q``) to ``[p; y]`` (first ``nz`` outputs are
+    ``p``). Returns the map ``w -> [y; p]`` with states ``[x_P; x_Delta]``. Raises
+    :class:`InputError` if ``I - D_Delta D_pq`` is singular (the loop is ill-posed).
+    """
+    Bq, Bw = P.B[:, :nw], P.B[:, nw:]
+    Cpp, Cy = P.C[:nz], P.C[nz:]
+    Dpq, Dpw = P.D[:nz, :nw], P.D[:nz, nw:]
+    Dyq, Dyw = P.D[nz:, :nw], P.D[nz:, nw:]
+    Ad, Bd, Cd, Dd = Delta.A, Delta.B, Delta.C, Delta.D
+    M = np.eye(nw) - Dd @ Dpq
+    cond = float(np.linalg.cond(M))
+    if not cond <= WELL_POSEDNESS_MAX_COND:
+        raise InputError(
+            "the loop q = Delta p is ill-posed: I - D_Delta D_pq is singular or nearly so "
+            f"(condition number {cond:.3g} > {WELL_POSEDNESS_MAX_COND:g})"
+        )
+    Minv = np.linalg.inv(M)
+    # q = Minv (Cd xd + Dd Cpp xP + Dd Dpw w)
+    Qx, Qd, Qw = Minv @ Dd @ Cpp, Minv @ Cd, Minv @ Dd @ Dpw
+    # p = Cpp xP + Dpq q + Dpw w
+    Px, Pd, Pw = Cpp + Dpq @ Qx, Dpq @ Qd, Dpw + Dpq @ Qw
+    A_cl = np.block([[P.A + Bq @ Qx, Bq @ Qd], [Bd @ Px, Ad + Bd @ Pd]])
+    B_cl = np.vstack([Bw + Bq @ Qw, Bd @ Pw])
+    C_cl = np.vstack([np.hstack([Cy + Dyq @ Qx, Dyq @ Qd]), np.hstack([Px, Pd])])
+    D_cl = np.vstack([Dyw + Dyq @ Qw, Pw])
+    return DiscreteSystem(A_cl, B_cl, C_cl, D_cl, _combine_dt(P.dt, Delta.dt, "Delta and P"))
+
+
+@dataclass(frozen=True, eq=False)
+class DeltaLoop:
+    """The OCO loop with the true plant ``G (I + Delta)`` under the baseline, ``M_LTV`` open.
+
+    Attributes
+    ----------
+    system : DiscreteSystem
+        The map ``[u_oco; d] -> [w_hat; x; p]`` with states ``[x; x^e; x_K; x_Delta]``.
+    lft : Interconnection
+        The interconnection the loop was built from.
+    Delta : DiscreteSystem
+        The uncertainty that was absorbed (``q = Delta p``).
+    """
+
+    system: DiscreteSystem
+    lft: Interconnection
+    Delta: DiscreteSystem
+
+    @property
+    def input_slices(self) -> dict[str, slice]:
+        """Column slices of :attr:`system` for ``u_oco``, ``d``."""
+        nu = self.lft.nu
+        return _slices((nu, nu), LOOP_INPUT_CHANNELS)
+
+    @property
+    def output_slices(self) -> dict[str, slice]:
+        """Row slices of :attr:`system` for ``w_hat``, ``x``, ``p``."""
+        nx, nu = self.lft.nx, self.lft.nu
+        return _slices((nx, nx, nu), LOOP_OUTPUT_CHANNELS)
+
+    def block(self, output: str, input: str) -> DiscreteSystem:
+        """Sub-system from ``input`` in (u_oco, d) to ``output`` in (w_hat, x, p)."""
+        r = _index(self.output_slices, output, "output")
+        c = _index(self.input_slices, input, "input")
+        return self.system[r, c]
+
+    @property
+    def T(self) -> DiscreteSystem:
+        """``T_{w_hat <- u_oco}``: what ``M_LTV`` sees; ``beta*_known = 1/||T||_{inf->inf}``."""
+        return self.block("w_hat", "u_oco")
+
+    @property
+    def spectral_radius(self) -> float:
+        """Spectral radius of the loop's state matrix (``< 1`` unless built unchecked)."""
+        return self.system.spectral_radius
+
+    def __repr__(self) -> str:
+        return (
+            f"DeltaLoop(states={self.system.nstates}, inputs [u_oco;d], outputs [w_hat;x;p], "
+            f"Delta: {self.Delta.nstates} states, rho={self.spectral_radius:.6g})"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the loop and ``Delta`` matrices as JSON-ready data."""
+        S, D = self.system, self.Delta
+        return {
+            "system": _matrix_dict(A=S.A, B=S.B, C=S.C, D=S.D),
+            "Delta": _matrix_dict(A=D.A, B=D.B, C=D.C, D=D.D),
+            "spectral_radius": self.spectral_radius,
+        }
+
+
+def closed_loop_with_delta(
+    lft: Interconnection, Delta: Any, *, require_stable: bool = True
+) -> DeltaLoop:
+    """Absorb the true uncertainty ``Delta(z)`` into ``P`` by closing ``q = Delta p``.
+
+    The result is the loop of the true plant ``G (I + Delta)``, the estimator and the baseline,
+    with the OCO channel open: ``[u_oco; d] -> [w_hat; x; p]``. It feeds the known-Delta
+    certificate ``beta*_known = 1 / ||T_{w_hat <- u_oco}||_{inf->inf}`` (SPEC section 4 (a)).
+    Built in state space (states ``[x; x^e; x_K; x_Delta]``); a feedthrough ``D_Delta`` is handled
+    exactly, after checking that ``I - D_Delta D_{p<-q}`` is invertible (for ``P`` of
+    :func:`build_lft` ``D_{p<-q} = 0``, so every proper ``Delta`` gives a well-posed loop).
+
+    Parameters
+    ----------
+    lft : Interconnection
+        From :func:`build_lft`.
+    Delta : system
+        Discrete LTI ``nu x nu`` uncertainty, any form :func:`as_system` accepts.
+    require_stable : bool, optional
+        If ``True`` (default) an unstable loop raises; ``False`` returns it anyway (for
+        inspecting its eigenvalues; no induced norm exists then).
+
+    Returns
+    -------
+    DeltaLoop
+
+    Raises
+    ------
+    DimensionError
+        If ``Delta`` is not ``nu x nu``.
+    UnstableSystemError
+        If ``require_stable`` and the baseline does not stabilise the true plant (the message
+        names the eigenvalue).
+
+    Examples
+    --------
+    >>> lft = build_lft(0.9, 0.1, 0.15)
+    >>> loop = closed_loop_with_delta(lft, 0.0)   # Delta = 0: the nominal loop
+    >>> loop.T.D.tolist()
+    [[0.0]]
+    """
+    if not isinstance(lft, Interconnection):
+        raise InputError(
+            f"lft must be an Interconnection from build_lft; found {type(lft).__name__}"
+        )
+    D = as_system(Delta, "Delta")
+    nu = lft.nu
+    if D.ninputs != nu or D.noutputs != nu:
+        raise DimensionError(
+            f"Delta must be nu x nu = {nu} x {nu} (it maps p to q); "
+            f"found {D.noutputs} outputs and {D.ninputs} inputs"
+        )
+    full = _close_upper(lft.P, D, nz=nu, nw=nu)  # [u_oco; d] -> [w_hat; x; p]
+    lam = _dominant_eigenvalue(full.A)
+    if require_stable and lam is not None:
+        raise UnstableSystemError(
+            "the baseline does not stabilise the true plant G (I + Delta): eigenvalue "
+            f"{_fmt_eig(lam)} of the closed loop has modulus {abs(lam):.12g} >= "
+            f"1 - {STABILITY_MARGIN:g}"
+        )
+    return DeltaLoop(system=full, lft=lft, Delta=D)
