@@ -22,7 +22,11 @@ The default is ``"output"``: in the paper's Figure 1 the signal fed back is the 
 v_t``, i.e. the ``output`` realization. ``"unit"`` contradicts the paper's statement that
 ``K = 0.15`` stabilises the true plant (its baseline loop with ``G F`` has the complex
 eigenvalues ``0.908081 +/- 0.479625j`` of modulus ``1.02696``), so it is kept only to show why it
-is ruled out. The last column is printed by ``python -m robust_oco_cert.examples``.
+is ruled out. Under the paper's disturbance the baseline alone around ``G F`` keeps ``|x_t|`` below
+94.6 (``output``; steady state 87.0) and 224.1 (``scaled``; steady state 181.9), while for
+``unit`` it grows like ``1.027^t`` (``|x_1000|`` about ``4e13``). The last column of the table
+is printed by ``python -m robust_oco_cert.examples``; the simulation is in
+``tests/test_examples_data.py``.
 """
 
 from __future__ import annotations
@@ -199,12 +203,13 @@ def lai_seiler(realization: str = DEFAULT_REALIZATION) -> LaiSeilerExample:
     Af, Bf, Cf, Df = tf2ss(_F_NUM, _F_DEN)
     F = DiscreteSystem(Af, Bf, Cf, Df)
     Delta = DiscreteSystem(Af, Bf, Cf, Df - 1.0)
+    A, B, C = _frozen([[a]]), _frozen([[b]]), _frozen([[c]])
     return LaiSeilerExample(
         realization=realization,
-        A=_frozen([[a]]), B=_frozen([[b]]), C=_frozen([[c]]), K=_frozen([[0.15]]),
+        A=A, B=B, C=C, K=_frozen([[0.15]]),
         H=1, eta=5e-4, Q=_frozen([[1.0]]), R=_frozen([[0.1]]), T=1000,
         d_amplitude=100.0, d_switch=500,
-        G=DiscreteSystem([[a]], [[b]], [[c]], [[0.0]]), F=F, Delta=Delta,
+        G=DiscreteSystem(A, B, C, np.zeros((1, 1))), F=F, Delta=Delta,
     )
 
 
