@@ -57,13 +57,15 @@ __all__ = [
 
 #: Clarabel settings for ``method="cvxpy"``, tighter than Clarabel's defaults (1e-8). The data
 #: are scaled to ``max|V| = 1`` before the solve, so these act as relative tolerances. With a
-#: quadratic objective the error in the minimiser is of order sqrt(gap) at degenerate points (an
-#: entry exactly at the threshold); 1e-12 keeps it below 1e-6 relative (measured worst 3e-7),
-#: while 1e-14 makes Clarabel stop at "almost solved" on such points.
+#: quadratic objective the minimiser converges slowly in entries that sit near the threshold
+#: (degenerate points), so the gap tolerance is pushed to 1e-13. Measured on ~750 random cases
+#: (sizes (1, 1) to (20, 500), scales 1e-3 to 1e3, ties, points on the boundary): all solved,
+#: worst entry 1.5e-7 relative for sizes up to (5, 50), 1.5e-6 at (20, 500). A gap of 1e-14, or
+#: 1e-13 with tol_feas = 1e-12, ends in "almost solved" on some degenerate cases.
 CVXPY_SOLVER_OPTIONS: dict[str, float] = {
-    "tol_gap_abs": 1e-12,
-    "tol_gap_rel": 1e-12,
-    "tol_feas": 1e-12,
+    "tol_gap_abs": 1e-13,
+    "tol_gap_rel": 1e-13,
+    "tol_feas": 1e-10,
 }
 
 #: Accepted values of ``method`` in :func:`project_linf_ball` (and of a simulator's
@@ -174,16 +176,22 @@ def project_rows_l1(V: np.ndarray, radius: float) -> np.ndarray:
     n = V.shape[1]
     if n == 1:  # each row is a scalar: the ℓ1 ball is an interval and the projection a clip
         return np.clip(V, -radius, radius)
-    A = absV[active]
+    every = bool(active.all())
+    A = absV if every else absV[active]  # only active rows are sorted
     U = np.sort(A, axis=1)[:, ::-1]
-    excess = np.cumsum(U, axis=1) - radius
+    excess = np.cumsum(U, axis=1)
+    excess -= radius
     # Duchi et al.: rho = max{j : U_j - excess_j / j > 0}; the test holds on a prefix of j.
-    holds = U * np.arange(1, n + 1) > excess
+    holds = U * np.arange(1.0, n + 1) > excess
     holds[:, 0] = True  # exact for j = 1 (radius >= 0), but lost to rounding if radius << U_1
     rho = n - np.argmax(holds[:, ::-1], axis=1)
     theta = excess[np.arange(A.shape[0]), rho - 1] / rho
+    A -= theta[:, None]  # soft threshold in place: sign(v) * max(|v| - theta, 0)
+    np.maximum(A, 0.0, out=A)
+    if every:
+        return np.copysign(A, V, out=A)
     out = V.copy()
-    out[active] = np.copysign(np.maximum(A - theta[:, None], 0.0), V[active])
+    out[active] = np.copysign(A, V[active], out=A)
     return out
 
 

@@ -19,9 +19,13 @@ from robust_oco_cert.projections import (
     project_rows_l1,
 )
 
-#: exact vs cvxpy, worst entry relative to max|V| (Clarabel at 1e-12 on scaled data; measured
-#: worst 3e-7, at points with an entry exactly at the threshold).
+#: exact vs cvxpy, worst entry relative to max|V| (Clarabel at gap 1e-13 on scaled data; measured
+#: worst 1.5e-7 for sizes up to (5, 50), see CVXPY_SOLVER_OPTIONS).
 CVXPY_RTOL = 1e-6
+#: at (20, 500) entries near the threshold converge slowly in Clarabel: measured worst 1.5e-6.
+CVXPY_RTOL_LARGE = 1e-5
+#: cvxpy's objective can undercut the true minimum only through its feasibility slack (1e-10).
+OBJECTIVE_RTOL = 1e-9
 #: KKT residuals of the exact projection, relative to max(1, beta, max|V|) (rounding only).
 KKT_RTOL = 1e-12
 #: slack in "radial is never nearer than exact" (both distances computed in floating point).
@@ -223,6 +227,24 @@ def test_radial_feasible_and_never_nearer_than_exact(V, beta):
     d_exact = np.linalg.norm(exact - V)
     d_radial = np.linalg.norm(radial - V)
     assert d_radial >= d_exact - DIST_RTOL * max(scale, float(np.linalg.norm(V)))
+
+
+def test_exact_beats_or_ties_cvxpy_objective_at_large_size():
+    rng = np.random.default_rng(6)
+    V, beta = random_step(rng, (20, 500))
+    exact = project_linf_ball(V, beta)
+    ref = project_linf_ball(V, beta, method="cvxpy")
+    f_exact = np.sum((exact - V) ** 2)
+    f_ref = np.sum((ref - V) ** 2)
+    assert f_exact <= f_ref * (1 + OBJECTIVE_RTOL)
+    np.testing.assert_allclose(exact, ref, rtol=0, atol=CVXPY_RTOL_LARGE * np.abs(V).max())
+
+
+def test_all_rows_active_closed_form():
+    # soft thresholds by hand: row 1 theta = 1 -> [2, 0]; row 2 a single entry clipped to -2
+    V = np.array([[3.0, 1.0], [0.0, -4.0]])
+    np.testing.assert_allclose(project_rows_l1(V, 2.0), [[2.0, 0.0], [0.0, -2.0]])
+    assert_projection_kkt(V, project_rows_l1(V, 2.0), 2.0)
 
 
 def test_project_rows_l1_matches_public_function():
