@@ -1,0 +1,543 @@
+"""The OCO (disturbance-action) controller with OPGD on the ideal cost (paper Sections II-C, IV).
+
+The controller of eq. (oco-control) applies
+
+    u_t = -K x_t + Σ_{i=0}^{H-1} M_t^[i] ŵ_{t-i},        M_t = [M_t^[0] … M_t^[H-1]] ∈ R^{nu × nx·H}
+
+where ``ŵ`` is the output of the estimator ``E(z)`` of eq. (estimator) — by default the one-step
+reconstruction ``ŵ_t = x_t − A x_{t−1} − B u_{t−1}`` of eq. (what), with ``u_{t−1}`` the input
+*actually applied* at the previous step (SPEC section 1). After applying ``u_t`` the gains take one
+projected gradient step on the ideal cost ``g`` (eq. projection)::
+
+    M_{t+1} = Π_𝓜(M_t − η ∇g(M_t)),      𝓜 = {M : ‖M‖_{∞→∞} ≤ β}   (eq. constraint-set)
+
+Ideal cost (Section IV-B, SPEC section 6). For a static ``M`` the ideal state and input are rolled
+out over the learning horizon from ``x̃_{t−H} = 0`` (eq. ideal-ic)::
+
+    ũ_{t−H} = M W_{t−H},
+    x̃_τ = A x̃_{τ−1} + B ũ_{τ−1} + e_τ,     ũ_τ = −K x̃_τ + M W_τ,     τ = t−H+1, …, t,
+
+with the stacked window ``W_τ = [ŵ_τ; ŵ_{τ−1}; …; ŵ_{τ−H+1}] ∈ R^{nx·H}`` (so ``M W_τ =
+Σ_i M^[i] ŵ_{τ−i}``, eq. uideal), and ``g(M) = x̃_tᵀ Q x̃_t + ũ_tᵀ R ũ_t`` (eq. per-step). The
+rollout always has ``H`` steps, so ``H = 1`` learns too. Estimates before the start are zero
+(``ŵ_s = 0`` for ``s < 0``).
+
+The additive term ``e_τ`` is where the paper and its own conventions part:
+
+``ideal_index="consistent"`` (default): ``e_τ = ŵ_τ``. By eq. (what), ``ŵ_τ = x_τ − A x_{τ−1} −
+B u_{τ−1}`` is the disturbance effect that entered *between* ``τ−1`` and ``τ``, so it is the term
+that makes the ideal rollout reproduce the nominal plant: with ``Δ = 0`` and ``M_t ≡ M``,
+``x̃_t`` is the true state of a plant restarted from zero ``H`` steps ago.
+
+``ideal_index="paper"``: ``e_τ = ŵ_{τ−1}``, exactly as printed in eq. (xideal). This lags the
+disturbance by one more step. Both choices give the same ``ũ``-recursion and the same ``M``-terms;
+they differ *only* in the constant part of ``x̃_t``, by
+``Σ_{j=1}^{H} (A − BK)^{j−1} (ŵ_{t−j} − ŵ_{t−j+1})``, and hence coincide whenever ``ŵ`` is
+constant over the window ``t−H … t``.
+
+Gradient (exact, no autodiff, no finite differences). Write ``A_K = A − BK`` and
+``G_j = A_K^{j−1} B``. Unrolling the recursion,
+
+    x̃_t = Σ_{j=1}^{H} G_j M W_{t−j} + Σ_{j=1}^{H} A_K^{j−1} e_{t−j+1},     ũ_t = −K x̃_t + M W_t,
+
+both affine in ``M``, so with ``r = Q x̃_t − Kᵀ R ũ_t``
+
+    ∇g(M) = 2 [ R ũ_t W_tᵀ + Σ_{j=1}^{H} G_jᵀ r W_{t−j}ᵀ ].
+
+The matrices ``G_j`` and ``A_K^{j−1}`` are built once per controller; each step costs
+``O(H² nx (nx + nu))``. :meth:`OCOController.ideal_cost` evaluates ``g`` by the literal recursion
+(eqs. ideal-ic, xideal, uideal) and is what the tests compare the gradient against.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ._validation import as_matrix, check_nonnegative, check_options, check_positive
+from .exceptions import DimensionError, InputError, NotStabilizingError, NumericalError
+from .lft import Estimator
+from .projections import PROJECTION_METHODS, induced_inf_norm, project_linf_ball
+from .systems import STABILITY_MARGIN
+
+__all__ = ["IDEAL_INDICES", "OCOController"]
+
+#: Accepted values of ``ideal_index`` (see the module docstring).
+IDEAL_INDICES: tuple[str, ...] = ("consistent", "paper")
+
+#: Relative tolerance of the symmetry and semidefiniteness checks on ``Q`` and ``R``.
+_SYM_RTOL = 1e-10
+
+
+def _check_weight(value: Any, name: str, n: int, *, definite: bool) -> np.ndarray:
+    W = as_matrix(value, name, shape=(n, n))
+    scale = max(1.0, float(np.max(np.abs(W))))
+    if not np.allclose(W, W.T, rtol=0.0, atol=_SYM_RTOL * scale):
+        raise InputError(f"{name} must be symmetric; found {W.tolist()}")
+    W = 0.5 * (W + W.T)
+    lam = float(np.min(np.linalg.eigvalsh(W)))
+    if definite and not lam > 0.0:
+        raise InputError(f"{name} must be positive definite; its smallest eigenvalue is {lam:.6g}")
+    if not definite and lam < -_SYM_RTOL * scale:
+        raise InputError(
+            f"{name} must be positive semidefinite; its smallest eigenvalue is {lam:.6g}"
+        )
+    return W
+
+
+def _check_horizon(H: Any) -> int:
+    if isinstance(H, bool) or not isinstance(H, int | np.integer):
+        if isinstance(H, float) and H.is_integer():
+            H = int(H)
+        else:
+            raise InputError(f"H must be an integer >= 1; found {H!r}")
+    if H < 1:
+        raise InputError(f"H must be an integer >= 1 (the rollout has H steps); found {H}")
+    return int(H)
+
+
+class OCOController:
+    """Disturbance-action OCO controller, eq. (oco-control), learning by OPGD on the ideal cost.
+
+    The object holds the (read-only) parameters and, for online use, a running state advanced by
+    :meth:`step`. :func:`robust_oco_cert.simulate.simulate` uses only the parameters and never
+    touches the running state.
+
+    Parameters
+    ----------
+    A, B : array_like
+        Nominal plant ``x_{t+1} = A x_t + B v_t`` (eq. nominal-plant), shapes ``(nx, nx)`` and
+        ``(nx, nu)``; scalars are accepted for ``nx = nu = 1``.
+    K : array_like
+        Static baseline gain, ``u_base = -K x`` (eq. baseline), shape ``(nu, nx)``. ``A − BK``
+        must be Schur stable.
+    H : int
+        Learning horizon (FIR length), ``H ≥ 1``.
+    eta : float
+        Learning rate ``η > 0`` (eq. projection).
+    Q, R : array_like
+        Cost weights of eq. (per-step): ``Q = Qᵀ ⪰ 0`` (``nx × nx``), ``R = Rᵀ ≻ 0`` (``nu × nu``).
+    beta : float, optional
+        Radius of 𝓜 (eq. constraint-set), ``β ≥ 0``; ``inf`` (default) is U-OCO, ``0`` freezes
+        the gains at zero (pure state feedback).
+    projection : {"exact", "cvxpy", "radial"}, optional
+        How ``Π_𝓜`` is computed, see :func:`robust_oco_cert.projections.project_linf_ball`:
+        the Frobenius-nearest point (default), the same by Clarabel, or the paper's radial
+        rescaling (eq. projection-explicit).
+    estimator : Estimator, optional
+        General estimator ``E(z)`` of eq. (estimator); default the one-step reconstruction
+        ``Estimator.one_step(A, B)`` (eq. what). A 6-tuple ``(Ae, Be1, Be2, Ce, De1, De2)`` is
+        also accepted. With ``De2 ≠ 0`` the control law is implicit in ``u_t`` and is solved
+        exactly each step (``(I − M^[0] De2) u_t = …``).
+    ideal_index : {"consistent", "paper"}, optional
+        Disturbance term in the ideal state recursion: ``ŵ_τ`` (default) or ``ŵ_{τ−1}`` as
+        printed in eq. (xideal). See the module docstring for the exact difference.
+    M0 : array_like, optional
+        Initial gains ``M_0``, shape ``(nu, nx·H)``; default zeros. Projected onto 𝓜 once.
+    learn : bool, optional
+        ``False`` freezes the gains at ``Π_𝓜(M0)`` (an LTI controller; used to test the simulator
+        against the closed-loop impulse response).
+
+    Raises
+    ------
+    InputError
+        For ``H < 1`` or non-integer, ``eta ≤ 0``, ``beta < 0`` or NaN, ``Q`` not symmetric PSD,
+        ``R`` not symmetric PD, unknown ``projection``/``ideal_index``, non-finite entries.
+    DimensionError
+        For inconsistent shapes (the message names the argument, expected and found shape).
+    NotStabilizingError
+        If ``A − BK`` has an eigenvalue of modulus ``≥ 1 − 1e-12`` (named in the message).
+    UnstableSystemError
+        If the estimator's ``Ae`` is not Schur stable.
+
+    Examples
+    --------
+    >>> c = OCOController(0.9, 0.1, 0.15, H=1, eta=5e-4, Q=1.0, R=0.1, beta=1.5)
+    >>> c.H, c.beta, c.projection
+    (1, 1.5, 'exact')
+
+    With ``M = 0`` and ``ŵ_{t−1} = ŵ_t = 1``: ``x̃_t = 1``, ``ũ_t = −0.15``, and
+    ``∇g = 2 (R ũ_t ŵ_t + B (Q x̃_t − K R ũ_t) ŵ_{t−1}) = 2 (−0.015 + 0.1 · 1.00225)``:
+
+    >>> round(float(c.ideal_gradient([[0.0]], [[1.0], [1.0]])[0, 0]), 10)
+    0.17045
+    """
+
+    def __init__(
+        self,
+        A: Any,
+        B: Any,
+        K: Any,
+        *,
+        H: int,
+        eta: float,
+        Q: Any,
+        R: Any,
+        beta: float = math.inf,
+        projection: str = "exact",
+        estimator: Estimator | tuple[Any, ...] | None = None,
+        ideal_index: str = "consistent",
+        M0: Any = None,
+        learn: bool = True,
+    ) -> None:
+        A_ = as_matrix(A, "A")
+        nx = A_.shape[0]
+        if A_.shape != (nx, nx) or nx == 0:
+            raise DimensionError(f"A must be square with at least one state; found {A_.shape}")
+        B_ = as_matrix(B, "B", shape=(nx, None))
+        nu = B_.shape[1]
+        if nu == 0:
+            raise DimensionError("B must have at least one column (input); found shape "
+                                 f"{B_.shape}")
+        K_ = as_matrix(K, "K", shape=(nu, nx))
+        self._H = _check_horizon(H)
+        self._eta = check_positive(eta, "eta")
+        self._Q = _check_weight(Q, "Q", nx, definite=False)
+        self._R = _check_weight(R, "R", nu, definite=True)
+        self._beta = check_nonnegative(beta, "beta", allow_inf=True)
+        self._projection = check_options(projection, "projection", PROJECTION_METHODS)
+        self._ideal_index = check_options(ideal_index, "ideal_index", IDEAL_INDICES)
+        if not isinstance(learn, bool):
+            raise InputError(f"learn must be True or False; found {learn!r}")
+        self._learn = learn
+        if estimator is None:
+            est = Estimator.one_step(A_, B_)
+        elif isinstance(estimator, Estimator):
+            est = estimator
+        elif isinstance(estimator, tuple) and len(estimator) == 6:
+            est = Estimator(*estimator)
+        else:
+            raise InputError(
+                "estimator must be an Estimator, a 6-tuple (Ae, Be1, Be2, Ce, De1, De2) or None; "
+                f"found {type(estimator).__name__}"
+            )
+        est.check_dimensions(nx, nu)
+        self._estimator = est
+        Acl = A_ - B_ @ K_
+        eig = np.linalg.eigvals(Acl)
+        k = int(np.argmax(np.abs(eig)))
+        if abs(eig[k]) >= 1.0 - STABILITY_MARGIN:
+            raise NotStabilizingError(
+                f"K does not stabilise the nominal plant: A - B K has the eigenvalue {eig[k]:.6g} "
+                f"of modulus {abs(eig[k]):.12g} >= 1 - {STABILITY_MARGIN:g}"
+            )
+        for arr in (A_, B_, K_):
+            arr.setflags(write=False)
+        self._A, self._B, self._K = A_, B_, K_
+        self._nx, self._nu = nx, nu
+        # G_j = A_K^{j-1} B and A_K^{j-1}, j = 1..H (module docstring).
+        powers = [np.eye(nx)]
+        for _ in range(1, self._H):
+            powers.append(Acl @ powers[-1])
+        self._Apow = np.stack(powers)  # (H, nx, nx)
+        self._G = self._Apow @ B_  # (H, nx, nu)
+        for arr in (self._Q, self._R, self._Apow, self._G):
+            arr.setflags(write=False)
+        shape = (nu, nx * self._H)
+        if M0 is None:
+            M0_ = np.zeros(shape)
+        else:
+            M0_ = as_matrix(M0, "M0", shape=shape)
+        self._M0 = self.project(M0_)
+        self._M0.setflags(write=False)
+        M0_.setflags(write=False)
+        self._kwargs: dict[str, Any] = {
+            "A": A_, "B": B_, "K": K_, "H": self._H, "eta": self._eta, "Q": self._Q,
+            "R": self._R, "beta": self._beta, "projection": self._projection,
+            "estimator": est, "ideal_index": self._ideal_index, "M0": M0_,
+            "learn": self._learn,
+        }
+        self.reset()
+
+    # ---------------------------------------------------------------------------------------
+    # parameters
+    # ---------------------------------------------------------------------------------------
+    @property
+    def A(self) -> np.ndarray:
+        """Nominal state matrix ``A`` (read-only)."""
+        return self._A
+
+    @property
+    def B(self) -> np.ndarray:
+        """Nominal input matrix ``B`` (read-only)."""
+        return self._B
+
+    @property
+    def K(self) -> np.ndarray:
+        """Static baseline gain ``K`` (read-only)."""
+        return self._K
+
+    @property
+    def Q(self) -> np.ndarray:
+        """State weight ``Q`` (read-only)."""
+        return self._Q
+
+    @property
+    def R(self) -> np.ndarray:
+        """Input weight ``R`` (read-only)."""
+        return self._R
+
+    @property
+    def H(self) -> int:
+        """Learning horizon ``H``."""
+        return self._H
+
+    @property
+    def eta(self) -> float:
+        """Learning rate ``η``."""
+        return self._eta
+
+    @property
+    def beta(self) -> float:
+        """Radius ``β`` of the constraint set 𝓜."""
+        return self._beta
+
+    @property
+    def projection(self) -> str:
+        """Projection method (``"exact"``, ``"cvxpy"`` or ``"radial"``)."""
+        return self._projection
+
+    @property
+    def ideal_index(self) -> str:
+        """Ideal-rollout index convention (``"consistent"`` or ``"paper"``)."""
+        return self._ideal_index
+
+    @property
+    def estimator(self) -> Estimator:
+        """The estimator ``E(z)``."""
+        return self._estimator
+
+    @property
+    def M0(self) -> np.ndarray:
+        """Initial gains ``M_0`` (already projected onto 𝓜; read-only)."""
+        return self._M0
+
+    @property
+    def M0_given(self) -> np.ndarray:
+        """Initial gains as passed to the constructor, before projection (read-only)."""
+        return self._kwargs["M0"]
+
+    @property
+    def learn(self) -> bool:
+        """Whether the gains are updated (``False``: frozen at :attr:`M0`)."""
+        return self._learn
+
+    @property
+    def nx(self) -> int:
+        """Number of plant states."""
+        return self._nx
+
+    @property
+    def nu(self) -> int:
+        """Number of plant inputs."""
+        return self._nu
+
+    @property
+    def gain_matrices(self) -> np.ndarray:
+        """``G_j = (A − BK)^{j−1} B`` for ``j = 1..H``, shape ``(H, nx, nu)`` (read-only)."""
+        return self._G
+
+    @property
+    def closed_loop_powers(self) -> np.ndarray:
+        """``(A − BK)^{j−1}`` for ``j = 1..H``, shape ``(H, nx, nx)`` (read-only)."""
+        return self._Apow
+
+    @property
+    def uses_one_step_estimator(self) -> bool:
+        """Whether the estimator is exactly the one-step reconstruction of eq. (what)."""
+        E, ref = self._estimator, Estimator.one_step(self._A, self._B)
+        return all(
+            np.array_equal(getattr(E, k), getattr(ref, k))
+            for k in ("Ae", "Be1", "Be2", "Ce", "De1", "De2")
+        )
+
+    def replace(self, **changes: Any) -> OCOController:
+        """Return a new controller with some parameters changed (e.g. ``beta=1.5``)."""
+        unknown = set(changes) - set(self._kwargs)
+        if unknown:
+            raise InputError(
+                f"unknown OCOController parameter(s) {sorted(unknown)}; expected a subset of "
+                f"{sorted(self._kwargs)}"
+            )
+        kwargs = {**self._kwargs, **changes}
+        return OCOController(kwargs.pop("A"), kwargs.pop("B"), kwargs.pop("K"), **kwargs)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the parameters as JSON-ready values (``beta = inf`` as the string ``"inf"``)."""
+        return {
+            "A": self._A.tolist(), "B": self._B.tolist(), "K": self._K.tolist(),
+            "H": self._H, "eta": self._eta, "Q": self._Q.tolist(), "R": self._R.tolist(),
+            "beta": "inf" if math.isinf(self._beta) else self._beta,
+            "projection": self._projection, "ideal_index": self._ideal_index,
+            "estimator": self._estimator.to_dict(), "M0": self._M0.tolist(),
+            "learn": self._learn,
+        }
+
+    def __repr__(self) -> str:
+        return (
+            f"OCOController(nx={self._nx}, nu={self._nu}, H={self._H}, eta={self._eta:g}, "
+            f"beta={self._beta:g}, projection={self._projection!r}, "
+            f"ideal_index={self._ideal_index!r})"
+        )
+
+    # ---------------------------------------------------------------------------------------
+    # ideal cost and its gradient
+    # ---------------------------------------------------------------------------------------
+    def _window(self, w_hat: Any) -> np.ndarray:
+        w = as_matrix(w_hat, "w_hat", shape=(2 * self._H, self._nx))
+        return w
+
+    def _gain(self, M: Any) -> np.ndarray:
+        return as_matrix(M, "M", shape=(self._nu, self._nx * self._H))
+
+    def ideal_rollout(self, M: Any, w_hat: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Ideal states and inputs by the literal recursion of eqs. (ideal-ic), (xideal), (uideal).
+
+        Parameters
+        ----------
+        M : array_like, shape (nu, nx*H)
+            Static stacked gain ``[M^[0] … M^[H-1]]``.
+        w_hat : array_like, shape (2*H, nx)
+            The last ``2H`` estimates, oldest first: ``w_hat[k] = ŵ_{t−2H+1+k}``, so
+            ``w_hat[-1] = ŵ_t``. Use zeros for times before the start.
+
+        Returns
+        -------
+        x_ideal : ndarray, shape (H + 1, nx)
+            ``x̃_τ`` for ``τ = t−H, …, t`` (the first row is the zero initial state).
+        u_ideal : ndarray, shape (H + 1, nu)
+            ``ũ_τ`` for the same ``τ``.
+        """
+        M_, w = self._gain(M), self._window(w_hat)
+        H = self._H
+        last = 2 * H - 1  # row of ŵ_t
+
+        def window(s: int) -> np.ndarray:  # W_{t-s}
+            return w[last - s - np.arange(H)].reshape(-1)
+
+        x = np.zeros((H + 1, self._nx))
+        u = np.zeros((H + 1, self._nu))
+        u[0] = M_ @ window(H)
+        for k in range(1, H + 1):
+            s = H - k  # τ = t - s
+            e = w[last - s] if self._ideal_index == "consistent" else w[last - s - 1]
+            x[k] = self._A @ x[k - 1] + self._B @ u[k - 1] + e
+            u[k] = -self._K @ x[k] + M_ @ window(s)
+        return x, u
+
+    def ideal_cost(self, M: Any, w_hat: Any) -> float:
+        """Ideal cost ``g(M) = x̃_tᵀ Q x̃_t + ũ_tᵀ R ũ_t`` (Section IV-B), by the literal rollout.
+
+        See :meth:`ideal_rollout` for the arguments.
+        """
+        x, u = self.ideal_rollout(M, w_hat)
+        return float(x[-1] @ self._Q @ x[-1] + u[-1] @ self._R @ u[-1])
+
+    def ideal_gradient(self, M: Any, w_hat: Any) -> np.ndarray:
+        """Exact gradient ``∇g(M)``, shape ``(nu, nx*H)``, by the closed form of the module doc.
+
+        ``∇g(M) = 2 [R ũ_t W_tᵀ + Σ_j G_jᵀ (Q x̃_t − Kᵀ R ũ_t) W_{t−j}ᵀ]``; arguments as in
+        :meth:`ideal_rollout`.
+        """
+        return self._gradient(self._gain(M), self._window(w_hat))
+
+    def _lags(self, w: np.ndarray) -> np.ndarray:
+        """Rows ``W_{t−j}`` for ``j = 0..H`` of a window (oldest first), shape (H+1, nx*H)."""
+        H = self._H
+        wr = w[::-1]  # wr[s] = ŵ_{t-s}
+        return np.stack([wr[j:j + H].reshape(-1) for j in range(H + 1)])
+
+    def _gradient(self, M: np.ndarray, w: np.ndarray) -> np.ndarray:
+        L = self._lags(w)
+        MW = L @ M.T  # (H+1, nu): M W_{t-j}
+        wr = w[::-1]
+        E = wr[0:self._H] if self._ideal_index == "consistent" else wr[1:self._H + 1]
+        x = np.einsum("jnm,jm->n", self._G, MW[1:]) + np.einsum("jnk,jk->n", self._Apow, E)
+        u = -self._K @ x + MW[0]
+        Ru = self._R @ u
+        r = self._Q @ x - self._K.T @ Ru
+        Y = np.einsum("jnm,n->jm", self._G, r)  # (H, nu): G_j^T r
+        return 2.0 * (np.outer(Ru, L[0]) + Y.T @ L[1:])
+
+    def project(self, V: Any) -> np.ndarray:
+        """``Π_𝓜(V)`` with this controller's ``β`` and projection method (eq. constraint-set)."""
+        return project_linf_ball(self._gain(V), self._beta, method=self._projection)
+
+    def update(self, M: Any, w_hat: Any) -> np.ndarray:
+        """One OPGD step ``Π_𝓜(M − η ∇g(M))`` (eq. projection); arguments as in `ideal_rollout`."""
+        M_ = self._gain(M)
+        return self.project(M_ - self._eta * self._gradient(M_, self._window(w_hat)))
+
+    # ---------------------------------------------------------------------------------------
+    # online use
+    # ---------------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Reset the running state: ``t = 0``, gains ``M0``, zero estimator state and history."""
+        self._t = 0
+        self._M = self._M0.copy()
+        self._xe = np.zeros(self._estimator.nstates)
+        self._w = np.zeros((2 * self._H, self._nx))
+
+    @property
+    def t(self) -> int:
+        """Number of :meth:`step` calls since the last :meth:`reset`."""
+        return self._t
+
+    @property
+    def gains(self) -> np.ndarray:
+        """The gains ``M_t`` that the next :meth:`step` will use (a copy)."""
+        return self._M.copy()
+
+    @property
+    def w_hat(self) -> np.ndarray:
+        """The last ``2H`` estimates, oldest first (a copy; see :meth:`ideal_rollout`)."""
+        return self._w.copy()
+
+    def step(self, x: Any) -> np.ndarray:
+        """Measure ``x_t``, return the input ``u_t`` of eq. (oco-control), then learn.
+
+        In order: form ``ŵ_t`` with the estimator (whose state holds ``x_{t−1}`` and the applied
+        ``u_{t−1}``), apply ``u_t = −K x_t + Σ_i M_t^[i] ŵ_{t−i}``, advance the estimator with
+        ``(x_t, u_t)``, and (if ``learn``) set ``M_{t+1} = Π_𝓜(M_t − η ∇g(M_t))``.
+
+        Parameters
+        ----------
+        x : array_like, shape (nx,)
+            Measured state ``x_t``.
+
+        Returns
+        -------
+        ndarray, shape (nu,)
+            The input ``u_t``.
+        """
+        x_ = as_matrix(x, "x", shape=(self._nx, 1))[:, 0]
+        E = self._estimator
+        c = E.Ce @ self._xe + E.De1 @ x_
+        w = np.vstack([self._w[1:], np.zeros((1, self._nx))])
+        rest = self._M @ w[::-1][:self._H].reshape(-1)  # M_t W_t with ŵ_t = 0 for now
+        M0 = self._M[:, :self._nx]
+        rhs = -self._K @ x_ + rest + M0 @ c
+        if np.any(E.De2):
+            try:
+                u = np.linalg.solve(np.eye(self._nu) - M0 @ E.De2, rhs)
+            except np.linalg.LinAlgError as exc:
+                raise NumericalError(
+                    "the control law is ill-posed: I - M^[0] De2 is singular at t = "
+                    f"{self._t}"
+                ) from exc
+        else:
+            u = rhs
+        w[-1] = c + E.De2 @ u
+        self._w = w
+        self._xe = E.Ae @ self._xe + E.Be1 @ x_ + E.Be2 @ u
+        if self._learn:
+            self._M = self.project(self._M - self._eta * self._gradient(self._M, w))
+        self._t += 1
+        return u
+
+    @property
+    def gain_norm(self) -> float:
+        """``‖M_t‖_{∞→∞}`` of the current gains (largest absolute row sum)."""
+        return induced_inf_norm(self._M)

@@ -1,0 +1,906 @@
+"""Closed-loop simulation of the OCO controller with the true plant ``G (I + Δ)`` (Section V).
+
+Loop (Figures 1-2 of the paper, SPEC section 1), for ``t = 0, 1, …, T`` from ``x_0 = 0``:
+
+1. measure ``x_t``; the estimator forms ``ŵ_t`` (eq. estimator; by default eq. what, which uses
+   the input ``u_{t−1}`` actually applied at the previous step);
+2. apply ``u_t = −K x_t + Σ_i M_t^[i] ŵ_{t−i}`` (eq. oco-control) and record the per-step cost
+   ``c_t = x_tᵀ Q x_t + u_tᵀ R u_t`` (eq. per-step);
+3. learn: ``M_{t+1} = Π_𝓜(M_t − η ∇g(M_t))`` (eq. projection);
+4. the true plant receives ``p_t = u_t + d_t``; the uncertainty adds ``q = Δ p`` and the nominal
+   plant is driven by ``v_t = p_t + q_t``: ``x_{t+1} = A x_t + B v_t``.
+
+``J_T = Σ_{t=0}^{T} c_t`` (eq. total-cost) and the reported average is ``J_T / T`` as in the paper.
+
+Divergence criterion. A run is declared diverged at the first ``t`` at which ``x_t`` or ``u_t``
+has a non-finite entry or ``max(‖x_t‖_∞, ‖u_t‖_∞) > divergence_threshold · max(1, ‖d‖_∞)``
+(default factor :data:`DIVERGENCE_THRESHOLD` ``= 1e6``). The run stops there: every signal from
+index ``diverged_at`` on is NaN and ``average_cost`` is ``inf``. A loop that is unstable but grows
+slowly may stay below the threshold up to ``T``; ``peak_state`` exposes the growth.
+
+Engines. Two implementations of the same loop are provided and tested against each other:
+
+``"scalar"``
+    Plain Python floats for the paper's setting (``nx = nu = 1``, ``H = 1``, one-step estimator,
+    ``projection`` ``"exact"`` or ``"radial"``, any ``Δ``): no numpy call in the time loop.
+``"batch"``
+    numpy, vectorised over a batch of runs (one Python loop over time); the general engine
+    (MIMO, any ``H``, any estimator and projection). :func:`beta_sweep` runs all its β values and
+    plants as one batch.
+
+``engine="auto"`` picks ``"scalar"`` where it applies. The gradient is the closed form of
+:mod:`robust_oco_cert.oco` in both engines.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.lib.stride_tricks import as_strided
+
+from ._validation import as_finite_array, check_options, check_positive
+from .exceptions import DimensionError, InputError, NumericalError
+from .oco import OCOController
+from .projections import project_linf_ball, project_rows_l1
+from .systems import DiscreteSystem, as_system
+
+__all__ = [
+    "DIVERGENCE_THRESHOLD",
+    "ENGINES",
+    "DISTURBANCES",
+    "Trajectory",
+    "BetaSweep",
+    "simulate",
+    "beta_sweep",
+    "step_disturbance",
+    "sinusoid_disturbance",
+    "random_disturbance",
+]
+
+#: Default divergence factor: diverged once ``max(‖x_t‖∞, ‖u_t‖∞) > 1e6 · max(1, ‖d‖∞)``.
+DIVERGENCE_THRESHOLD = 1e6
+#: Accepted values of ``engine``.
+ENGINES: tuple[str, ...] = ("auto", "scalar", "batch")
+#: Named disturbances accepted by :func:`simulate` and :func:`beta_sweep`.
+DISTURBANCES: tuple[str, ...] = ("step", "sinusoid", "random")
+#: Horizon used when neither ``T`` nor a disturbance array gives one (the paper's ``T``).
+_DEFAULT_T = 1000
+
+
+# --------------------------------------------------------------------------------------------
+# disturbances
+# --------------------------------------------------------------------------------------------
+def _check_T(T: Any) -> int:
+    if isinstance(T, bool) or not isinstance(T, int | np.integer) or T < 1:
+        raise InputError(f"T must be an integer >= 1; found {T!r}")
+    return int(T)
+
+
+def _check_nu(nu: Any) -> int:
+    if isinstance(nu, bool) or not isinstance(nu, int | np.integer) or nu < 1:
+        raise InputError(f"nu must be an integer >= 1; found {nu!r}")
+    return int(nu)
+
+
+def step_disturbance(
+    T: int, *, amplitude: float = 100.0, switch: int | None = None, nu: int = 1
+) -> np.ndarray:
+    """Paper's step disturbance: ``d_t = a`` for ``0 ≤ t ≤ switch``, ``−a`` for ``switch < t ≤ T``.
+
+    Parameters
+    ----------
+    T : int
+        Horizon; ``T + 1`` samples ``t = 0..T``.
+    amplitude : float, optional
+        ``a`` (default 100, Section V).
+    switch : int, optional
+        Last index with ``+a``; default ``T // 2`` (500 for ``T = 1000``, as in the paper).
+    nu : int, optional
+        Number of input channels; every channel gets the same step.
+
+    Returns
+    -------
+    ndarray, shape (T + 1, nu)
+
+    Examples
+    --------
+    >>> d = step_disturbance(1000)
+    >>> d.shape, float(d[500, 0]), float(d[501, 0])
+    ((1001, 1), 100.0, -100.0)
+    """
+    T, nu = _check_T(T), _check_nu(nu)
+    a = float(as_finite_array(amplitude, "amplitude", ndim=0))
+    s = T // 2 if switch is None else int(switch)
+    t = np.arange(T + 1)
+    return np.repeat(np.where(t <= s, a, -a)[:, None], nu, axis=1)
+
+
+def sinusoid_disturbance(
+    T: int, *, amplitude: float = 100.0, period: float = 100.0, phase: float = 0.0, nu: int = 1
+) -> np.ndarray:
+    """Sinusoid ``d_t = a sin(2π t / period + phase)``, ``t = 0..T``, shape ``(T + 1, nu)``.
+
+    Examples
+    --------
+    >>> sinusoid_disturbance(4, amplitude=1.0, period=4.0)[:, 0].round(12)
+    array([ 0.,  1.,  0., -1., -0.])
+    """
+    T, nu = _check_T(T), _check_nu(nu)
+    a = float(as_finite_array(amplitude, "amplitude", ndim=0))
+    per = check_positive(period, "period")
+    ph = float(as_finite_array(phase, "phase", ndim=0))
+    d = a * np.sin(2.0 * np.pi * np.arange(T + 1) / per + ph)
+    return np.repeat(d[:, None], nu, axis=1)
+
+
+def random_disturbance(
+    T: int, *, seed: int | np.random.Generator, scale: float = 100.0, nu: int = 1
+) -> np.ndarray:
+    """Bounded random disturbance, i.i.d. uniform on ``[−scale, scale]``, shape ``(T + 1, nu)``.
+
+    Parameters
+    ----------
+    T : int
+        Horizon.
+    seed : int or numpy.random.Generator
+        Explicit source of randomness (required).
+    scale : float, optional
+        Bound ``‖d‖_∞ ≤ scale`` (default 100).
+    nu : int, optional
+        Number of channels.
+
+    Examples
+    --------
+    >>> d = random_disturbance(10, seed=0)
+    >>> d.shape, bool(np.all(np.abs(d) <= 100.0))
+    ((11, 1), True)
+    """
+    T, nu = _check_T(T), _check_nu(nu)
+    rng = np.random.default_rng(seed)
+    s = check_positive(scale, "scale")
+    return rng.uniform(-s, s, size=(T + 1, nu))
+
+
+def _resolve_disturbance(
+    disturbance: Any, T: int | None, nu: int, seed: int | np.random.Generator | None
+) -> np.ndarray:
+    """Return the disturbance as an array of shape ``(T + 1, nu)``."""
+    if isinstance(disturbance, str):
+        check_options(disturbance, "disturbance", DISTURBANCES)
+        T_ = _DEFAULT_T if T is None else _check_T(T)
+        if disturbance == "step":
+            return step_disturbance(T_, nu=nu)
+        if disturbance == "sinusoid":
+            return sinusoid_disturbance(T_, nu=nu)
+        if seed is None:
+            raise InputError(
+                "disturbance='random' needs an explicit seed= (an int or a numpy Generator)"
+            )
+        return random_disturbance(T_, seed=seed, nu=nu)
+    d = as_finite_array(disturbance, "disturbance")
+    if d.ndim == 1:
+        if nu != 1:
+            raise DimensionError(
+                f"disturbance must have shape (T + 1, nu) = (·, {nu}); found shape {d.shape}"
+            )
+        d = d[:, None]
+    if d.ndim != 2 or d.shape[1] != nu:
+        raise DimensionError(
+            f"disturbance must have shape (T + 1, nu) = (·, {nu}); found shape {d.shape}"
+        )
+    if d.shape[0] < 2:
+        raise DimensionError(f"disturbance needs at least 2 samples (T >= 1); found {d.shape[0]}")
+    if T is not None and d.shape[0] != _check_T(T) + 1:
+        raise DimensionError(
+            f"disturbance has {d.shape[0]} samples but T = {T} needs T + 1 = {T + 1}"
+        )
+    return np.array(d, dtype=float)
+
+
+def _resolve_controller(controller: Any) -> OCOController:
+    if isinstance(controller, OCOController):
+        return controller
+    if isinstance(controller, Mapping):
+        kw = dict(controller)
+        try:
+            A, B, K = kw.pop("A"), kw.pop("B"), kw.pop("K")
+        except KeyError as exc:
+            raise InputError(
+                f"controller parameters must include A, B and K; missing {exc.args[0]!r}"
+            ) from exc
+        return OCOController(A, B, K, **kw)
+    raise InputError(
+        "controller must be an OCOController or a mapping of its parameters (A, B, K, H, eta, "
+        f"Q, R, ...); found {type(controller).__name__}"
+    )
+
+
+def _resolve_delta(Delta: Any, nu: int, name: str) -> DiscreteSystem | None:
+    if Delta is None:
+        return None
+    D = as_system(Delta, name)
+    if D.ninputs != nu or D.noutputs != nu:
+        raise DimensionError(
+            f"{name} must be an nu x nu = {nu} x {nu} system (it acts on the plant input); "
+            f"found {D.noutputs} outputs and {D.ninputs} inputs"
+        )
+    return D
+
+
+def _check_threshold(value: Any) -> float:
+    return check_positive(value, "divergence_threshold")
+
+
+# --------------------------------------------------------------------------------------------
+# results
+# --------------------------------------------------------------------------------------------
+def _ro(arr: np.ndarray) -> np.ndarray:
+    arr.setflags(write=False)
+    return arr
+
+
+def _beta_json(beta: float) -> float | str:
+    return "inf" if math.isinf(beta) else float(beta)
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """One closed-loop run (arrays are read-only; rows are ``t = 0..T``).
+
+    Attributes
+    ----------
+    states : ndarray, shape (T + 1, nx)
+        ``x_t``.
+    inputs : ndarray, shape (T + 1, nu)
+        ``u_t`` (controller output; the plant receives ``u_t + d_t``).
+    w_hat : ndarray, shape (T + 1, nx)
+        Disturbance estimates ``ŵ_t``.
+    gains : ndarray, shape (T + 1, nu, nx*H)
+        ``M_t``, the stacked gains used at time ``t``.
+    disturbance : ndarray, shape (T + 1, nu)
+        ``d_t``.
+    cost : ndarray, shape (T + 1,)
+        Per-step cost ``c_t = x_tᵀ Q x_t + u_tᵀ R u_t`` (eq. per-step).
+    average_cost : float
+        ``J_T / T`` (eq. total-cost divided by ``T``); ``inf`` if the run diverged.
+    diverged : bool
+        Whether the divergence criterion (module docstring) fired.
+    diverged_at : int or None
+        First index at which it fired; signals are NaN from there on.
+    divergence_threshold : float
+        The absolute threshold that was applied to ``max(‖x_t‖∞, ‖u_t‖∞)``.
+    projection_steps : int
+        Number of steps at which the projection changed the gradient step (constraint active).
+    beta : float
+        Radius of 𝓜 used.
+    engine : str
+        ``"scalar"`` or ``"batch"``.
+    """
+
+    states: np.ndarray
+    inputs: np.ndarray
+    w_hat: np.ndarray
+    gains: np.ndarray
+    disturbance: np.ndarray
+    cost: np.ndarray
+    average_cost: float
+    diverged: bool
+    diverged_at: int | None
+    divergence_threshold: float
+    projection_steps: int
+    beta: float
+    engine: str
+
+    @property
+    def T(self) -> int:
+        """Horizon ``T`` (the run has ``T + 1`` samples)."""
+        return int(self.cost.shape[0] - 1)
+
+    @property
+    def time(self) -> np.ndarray:
+        """Time indices ``0..T``."""
+        return np.arange(self.T + 1)
+
+    @property
+    def total_cost(self) -> float:
+        """``J_T = Σ_{t=0}^{T} c_t`` (``inf`` if diverged)."""
+        return math.inf if self.diverged else float(np.sum(self.cost))
+
+    @property
+    def peak_state(self) -> float:
+        """``max_t ‖x_t‖_∞`` over the samples before divergence."""
+        return float(np.nanmax(np.abs(self.states))) if np.any(np.isfinite(self.states)) else 0.0
+
+    def __repr__(self) -> str:
+        status = f"diverged at t={self.diverged_at}" if self.diverged else "bounded"
+        return (
+            f"Trajectory(T={self.T}, beta={self.beta:g}, average_cost={self.average_cost:.6g}, "
+            f"{status}, peak_state={self.peak_state:.4g}, projection_steps="
+            f"{self.projection_steps}, engine={self.engine!r})"
+        )
+
+    def to_dict(self, *, signals: bool = False) -> dict[str, Any]:
+        """Summary as JSON-ready values; ``signals=True`` adds the time series (NaN as None)."""
+        out: dict[str, Any] = {
+            "T": self.T,
+            "beta": _beta_json(self.beta),
+            "average_cost": None if math.isinf(self.average_cost) else self.average_cost,
+            "diverged": self.diverged,
+            "diverged_at": self.diverged_at,
+            "divergence_threshold": self.divergence_threshold,
+            "projection_steps": self.projection_steps,
+            "peak_state": self.peak_state,
+            "engine": self.engine,
+        }
+        if signals:
+            for name in ("states", "inputs", "w_hat", "gains", "disturbance", "cost"):
+                arr = getattr(self, name)
+                out[name] = np.where(np.isfinite(arr), arr, np.nan).tolist()
+                out[name] = _nan_to_none(out[name])
+        return out
+
+
+def _nan_to_none(value: Any) -> Any:
+    if isinstance(value, list):
+        return [_nan_to_none(v) for v in value]
+    return None if isinstance(value, float) and math.isnan(value) else value
+
+
+@dataclass(frozen=True, eq=False)
+class BetaSweep:
+    """Result of :func:`beta_sweep`: one run per (plant, β); arrays indexed ``[plant, beta]``.
+
+    Attributes
+    ----------
+    betas : ndarray, shape (n_beta,)
+        The β values.
+    plants : tuple of str
+        Plant names, in the order of the first axis.
+    average_cost : ndarray, shape (n_plants, n_beta)
+        ``J_T / T`` per run; ``inf`` where the run diverged.
+    diverged : ndarray of bool, shape (n_plants, n_beta)
+        Divergence flags (criterion in the module docstring).
+    diverged_at : ndarray of int, shape (n_plants, n_beta)
+        First diverged index, ``-1`` where the run stayed bounded.
+    peak_state : ndarray, shape (n_plants, n_beta)
+        ``max_t ‖x_t‖_∞`` before divergence.
+    max_gain_norm : ndarray, shape (n_plants, n_beta)
+        ``max_t ‖M_t‖_{∞→∞}`` before divergence.
+    projection_steps : ndarray of int, shape (n_plants, n_beta)
+        Steps at which the constraint was active.
+    cost : ndarray, shape (n_plants, n_beta, T + 1)
+        Per-step costs (NaN after divergence).
+    divergence_threshold : ndarray, shape (n_plants, n_beta)
+        Absolute thresholds applied.
+    """
+
+    betas: np.ndarray
+    plants: tuple[str, ...]
+    average_cost: np.ndarray
+    diverged: np.ndarray
+    diverged_at: np.ndarray
+    peak_state: np.ndarray
+    max_gain_norm: np.ndarray
+    projection_steps: np.ndarray
+    cost: np.ndarray
+    divergence_threshold: np.ndarray
+
+    @property
+    def T(self) -> int:
+        """Horizon ``T``."""
+        return int(self.cost.shape[-1] - 1)
+
+    def index(self, plant: str) -> int:
+        """Row of ``plant`` in the result arrays."""
+        if plant not in self.plants:
+            raise InputError(f"unknown plant {plant!r}; expected one of {self.plants}")
+        return self.plants.index(plant)
+
+    def stable_betas(self, plant: str) -> np.ndarray:
+        """Return the β values at which ``plant`` stayed bounded."""
+        return self.betas[~self.diverged[self.index(plant)]]
+
+    def __repr__(self) -> str:
+        parts = []
+        for i, name in enumerate(self.plants):
+            nd = int(self.diverged[i].sum())
+            parts.append(f"{name}: {nd}/{self.betas.size} diverged")
+        return (
+            f"BetaSweep(n_beta={self.betas.size}, beta=[{self.betas.min():g}, "
+            f"{self.betas.max():g}], T={self.T}, " + "; ".join(parts) + ")"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (per-step costs omitted; ``inf`` as None)."""
+
+        def clean(arr: np.ndarray) -> Any:
+            return _nan_to_none(np.where(np.isfinite(arr), arr, np.nan).tolist())
+
+        return {
+            "betas": [_beta_json(float(b)) for b in self.betas],
+            "plants": list(self.plants),
+            "T": self.T,
+            "average_cost": clean(self.average_cost),
+            "diverged": self.diverged.tolist(),
+            "diverged_at": self.diverged_at.tolist(),
+            "peak_state": clean(self.peak_state),
+            "max_gain_norm": clean(self.max_gain_norm),
+            "projection_steps": self.projection_steps.tolist(),
+            "divergence_threshold": self.divergence_threshold.tolist(),
+        }
+
+
+# --------------------------------------------------------------------------------------------
+# engines
+# --------------------------------------------------------------------------------------------
+def _scalar_applies(ctrl: OCOController) -> bool:
+    return (
+        ctrl.nx == 1 and ctrl.nu == 1 and ctrl.H == 1
+        and ctrl.projection in ("exact", "radial") and ctrl.uses_one_step_estimator
+    )
+
+
+def _run_scalar(
+    ctrl: OCOController, delta: DiscreteSystem | None, d: np.ndarray, thr: float
+) -> dict[str, Any]:
+    """Run the loop of the module docstring in Python floats (``nx = nu = H = 1``, eq. what)."""
+    a, b, k = float(ctrl.A[0, 0]), float(ctrl.B[0, 0]), float(ctrl.K[0, 0])
+    qw, rw, eta, beta = float(ctrl.Q[0, 0]), float(ctrl.R[0, 0]), ctrl.eta, ctrl.beta
+    consistent, learn, radial = (
+        ctrl.ideal_index == "consistent", ctrl.learn, ctrl.projection == "radial"
+    )
+    if delta is None:
+        nd, dd = 0, 0.0
+        ad: list[list[float]] = []
+        bd: list[float] = []
+        cd: list[float] = []
+    else:
+        nd, dd = delta.nstates, float(delta.D[0, 0])
+        ad, bd, cd = delta.A.tolist(), delta.B[:, 0].tolist(), delta.C[0].tolist()
+    rng_d = range(nd)
+    dl = d[:, 0].tolist()
+    N = len(dl)
+    xs, us, ws, ms, cs = [], [], [], [], []
+    x = xe = wprev = 0.0
+    xd = [0.0] * nd
+    m = float(ctrl.M0[0, 0])
+    active = 0
+    diverged_at = None
+    for t in range(N):
+        w = x + xe
+        u = m * w - x * k
+        if not (abs(x) <= thr and abs(u) <= thr):
+            diverged_at = t
+            break
+        xs.append(x)
+        us.append(u)
+        ws.append(w)
+        ms.append(m)
+        cs.append(x * qw * x + u * rw * u)
+        if learn:
+            xt = wprev * m * b + (w if consistent else wprev)
+            ut = m * w - xt * k
+            ru = ut * rw
+            m = m - eta * (2.0 * (ru * w + (xt * qw - ru * k) * b * wprev))
+            if abs(m) > beta:
+                active += 1
+                m = m * (beta / abs(m)) if radial else (beta if m > 0 else -beta)
+        p = u + dl[t]
+        qd = 0.0
+        if nd:
+            for i in rng_d:
+                qd += cd[i] * xd[i]
+            xd = [sum([ad[i][j] * xd[j] for j in rng_d]) + bd[i] * p for i in rng_d]
+        v = p + qd + dd * p
+        xe = -a * x - b * u
+        x = a * x + b * v
+        wprev = w
+    return {
+        "x": np.array(xs)[None, :, None], "u": np.array(us)[None, :, None],
+        "w": np.array(ws)[None, :, None], "M": np.array(ms)[None, :, None, None],
+        "cost": np.array(cs)[None, :], "diverged_at": np.array([-1 if diverged_at is None
+                                                                else diverged_at]),
+        "active": np.array([active]), "N": N,
+    }
+
+
+def _project_batch(
+    V: np.ndarray, beta_rows: np.ndarray, zero_rows: np.ndarray, method: str
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Project each run's gain ``V[b]`` onto its own ball ``‖M‖_{∞→∞} ≤ β_b`` (in place).
+
+    ``beta_rows[b, i] = β_b`` for every row ``i``; ``zero_rows`` marks ``β_b = 0``. The row-wise
+    ℓ1 projection uses ``Π_β(v) = β Π_1(v / β)``, so one vectorised call of
+    :func:`project_rows_l1` handles every β at once; rows inside their ball are left bit-for-bit
+    unchanged. Returns the gains and the mask of runs at which the constraint was active
+    (``None`` if it was active nowhere).
+    """
+    s = np.abs(V).sum(axis=2)  # (nb, nu) row ℓ1 norms
+    rows = s > beta_rows
+    if not rows.any():
+        return V, None
+    active = rows.any(axis=1)
+    if method == "radial":
+        norm = s.max(axis=1)
+        scale = np.ones_like(norm)
+        np.divide(beta_rows[:, 0], norm, out=scale, where=active)
+        V *= scale[:, None, None]
+    elif method == "cvxpy":
+        for b in np.flatnonzero(active):
+            V[b] = project_linf_ball(V[b], float(beta_rows[b, 0]), method="cvxpy")
+    else:
+        V[rows & zero_rows] = 0.0
+        pos = rows & ~zero_rows
+        if pos.any():
+            r = beta_rows[pos][:, None]
+            V[pos] = project_rows_l1(V[pos] / r, 1.0) * r
+    return V, active
+
+
+@dataclass(frozen=True)
+class _PlantGroup:
+    """Consecutive runs ``rows`` that share one uncertainty ``Δ``."""
+
+    rows: slice
+    nstates: int
+    static: bool
+    #: ``[xΔ, p] @ step = [xΔ⁺, q]``: ``[[AΔᵀ, CΔᵀ], [BΔᵀ, DΔᵀ]]``.
+    step: np.ndarray
+
+
+def _plant_groups(deltas: Sequence[DiscreteSystem | None]) -> list[_PlantGroup]:
+    """Group consecutive runs with the same ``Δ`` object (the perfect model needs no group)."""
+    groups: list[_PlantGroup] = []
+    start = 0
+    for i in range(1, len(deltas) + 1):
+        if i < len(deltas) and deltas[i] is deltas[start]:
+            continue
+        D = deltas[start]
+        if D is not None:
+            step = np.block([[D.A.T, D.C.T], [D.B.T, D.D.T]])
+            groups.append(_PlantGroup(slice(start, i), D.nstates, D.nstates == 0, step))
+        start = i
+    return groups
+
+
+def _gradient_map(ctrl: OCOController) -> np.ndarray:
+    """Linear map ``[vec(M W_{t-j})_{j=0..H}, e] -> η ∇g`` coefficients (built once).
+
+    With ``Y0 = [MW, e]`` (``MW[m, j] = (M W_{t−j})_m`` flattened ``m``-major, ``e`` the stacked
+    disturbance terms ``e_{t−j+1}``, ``j = 1..H``), ``x̃_t`` and ``ũ_t`` are linear in ``Y0`` and
+    so are ``a_0 = R ũ_t`` and ``a_j = G_jᵀ (Q x̃_t − Kᵀ R ũ_t)``. The returned matrix gives
+    ``η [2 a_0, …, 2 a_H]`` (``j``-major) so that ``η ∇g = Σ_j (2η a_j) W_{t−j}ᵀ`` (module doc of
+    :mod:`robust_oco_cert.oco`) is one batched product with the window.
+    """
+    nx, nu, H = ctrl.nx, ctrl.nu, ctrl.H
+    G, Apow = ctrl.gain_matrices, ctrl.closed_loop_powers
+    n_mw = nu * (H + 1)
+    n_in = n_mw + H * nx
+    Xmap, Sel0 = np.zeros((n_in, nx)), np.zeros((n_in, nu))
+    for m in range(nu):
+        Sel0[m * (H + 1), m] = 1.0
+        for j in range(1, H + 1):
+            Xmap[m * (H + 1) + j] = G[j - 1][:, m]
+    for j in range(1, H + 1):
+        for k in range(nx):
+            Xmap[n_mw + (j - 1) * nx + k] = Apow[j - 1][:, k]
+    Umap = Sel0 - Xmap @ ctrl.K.T
+    rmap = Xmap @ ctrl.Q - Umap @ ctrl.R @ ctrl.K
+    blocks = [Umap @ ctrl.R] + [rmap @ G[j - 1] for j in range(1, H + 1)]
+    return 2.0 * ctrl.eta * np.hstack(blocks)
+
+
+class _Progress:
+    """Minimal stderr progress bar (no dependency)."""
+
+    def __init__(self, enabled: bool, total: int, runs: int) -> None:
+        self.enabled, self.total, self.runs = enabled, total, runs
+        self.every = max(1, total // 50)
+
+    def update(self, done: int) -> None:
+        if self.enabled and (done % self.every == 0 or done == self.total):
+            pct = 100 * done // self.total
+            sys.stderr.write(
+                f"\rsimulating {self.runs} runs: {pct:3d}% ({done}/{self.total} steps)"
+            )
+            if done == self.total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _run_batch(
+    ctrl: OCOController,
+    betas: np.ndarray,
+    deltas: Sequence[DiscreteSystem | None],
+    d: np.ndarray,
+    thr: np.ndarray,
+    *,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Run the loop of the module docstring, vectorised over runs ``b`` (arrays ``(nb, …)``).
+
+    ``d`` has shape ``(nb, N, nu)``; run ``b`` uses ``betas[b]``, ``deltas[b]`` and ``thr[b]``.
+    Runs sharing a ``Δ`` object should be consecutive (they are then simulated as one group).
+    The nominal plant and the estimator advance as one linear map of ``[x, x^e, u, v]``, and the
+    gradient step is one linear map of ``[M W_{t−j}, e]`` (:func:`_gradient_map`) followed by a
+    batched product with the window, so a step costs a fixed number of numpy calls.
+    """
+    nb, N, nu = d.shape
+    nx, H = ctrl.nx, ctrl.H
+    nw = nx * H
+    E = ctrl.estimator
+    ne = E.nstates
+    ns = nx + ne
+    implicit = bool(np.any(E.De2))
+    consistent, learn = ctrl.ideal_index == "consistent", ctrl.learn
+    KT = np.ascontiguousarray(ctrl.K.T)
+    QR = np.block([[ctrl.Q, np.zeros((nx, nu))], [np.zeros((nu, nx)), ctrl.R]])
+    Cw = np.vstack([E.De1.T, E.Ce.T])  # ŵ (without De2 u) = [x, x^e] @ Cw
+    # [x, x^e, u, v] @ Pstep = [x⁺, x^e⁺]: x⁺ = A x + B v, x^e⁺ = Ae x^e + Be1 x + Be2 u.
+    Pstep = np.zeros((ns + 2 * nu, ns))
+    Pstep[:nx, :nx], Pstep[:nx, nx:] = ctrl.A.T, E.Be1.T
+    Pstep[nx:ns, nx:] = E.Ae.T
+    Pstep[ns:ns + nu, nx:] = E.Be2.T
+    Pstep[ns + nu:, :nx] = ctrl.B.T
+    Gstep = _gradient_map(ctrl)
+    groups = _plant_groups(deltas)
+    xd = [np.zeros((g.rows.stop - g.rows.start, g.nstates)) for g in groups]
+    d = np.array(d, dtype=float, copy=True)
+    beta_rows = np.ascontiguousarray(np.broadcast_to(betas[:, None], (nb, nu)))
+    zero_rows = beta_rows == 0.0
+
+    S = np.zeros((nb, ns))  # [x, x^e]
+    M, _ = _project_batch(
+        np.repeat(ctrl.M0_given[None], nb, axis=0), beta_rows, zero_rows, ctrl.projection
+    )
+    # hist[:, N-1-s] = ŵ_s for s = N-1 … -2H (time reversed, zeros before the start), so that
+    # the stacked window W_τ = [ŵ_τ; …; ŵ_{τ-H+1}] is the contiguous slice hist[:, N-1-τ : +H].
+    P = N + 2 * H
+    hist = np.zeros((nb, P, nx))
+    s0, s1, s2 = hist.strides
+    win = as_strided(hist, shape=(nb, P - H + 1, nw), strides=(s0, s1, s2), writeable=False)
+    X, U = np.empty((nb, N, nx)), np.empty((nb, N, nu))
+    Ms, C = np.empty((nb, N, nu, nw)), np.empty((nb, N))
+    diverged_at = np.full(nb, -1)
+    active_steps = np.zeros(nb, dtype=int)
+    bar = _Progress(progress, N, nb)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for t in range(N):
+            i0 = N - 1 - t
+            x = S[:, :nx]
+            c = S @ Cw
+            L = win[:, i0:i0 + H + 1]  # L[:, j] = W_{t-j}, j = 0..H (ŵ_t not yet written)
+            if implicit:  # (I - M^[0] De2) u = -K x + M^[0] c + Σ_{i≥1} M^[i] ŵ_{t-i}
+                M0 = M[:, :, :nx]
+                rhs = (M @ L[:, 0, :, None])[..., 0] + (M0 @ c[..., None])[..., 0] - x @ KT
+                try:
+                    u = np.linalg.solve(np.eye(nu) - M0 @ E.De2, rhs[..., None])[..., 0]
+                except np.linalg.LinAlgError as exc:
+                    raise NumericalError(
+                        f"the control law is ill-posed: I - M^[0] De2 is singular at t = {t}"
+                    ) from exc
+                hist[:, i0] = c + u @ E.De2.T
+                MW = M @ L.transpose(0, 2, 1)  # (nb, nu, H+1): M W_{t-j}
+            else:
+                hist[:, i0] = c
+                MW = M @ L.transpose(0, 2, 1)
+                u = MW[:, :, 0] - x @ KT
+            XU = np.concatenate((x, u), axis=1)
+            ok = np.abs(XU).max(axis=1) <= thr
+            if not ok.all():  # a diverged run is zeroed, with zero input: it stays at zero
+                bad = ~ok
+                diverged_at[bad] = t
+                for arr in (S, u, M, hist, d, MW, XU):
+                    arr[bad] = 0.0
+                for g, z in zip(groups, xd, strict=True):
+                    z[bad[g.rows]] = 0.0
+            X[:, t], U[:, t], Ms[:, t] = x, u, M
+            C[:, t] = np.einsum("bi,bi->b", XU @ QR, XU)
+            if learn:
+                Y0 = np.concatenate(
+                    (MW.reshape(nb, nu * (H + 1)), L[:, 0] if consistent else L[:, 1]), axis=1
+                )
+                a = (Y0 @ Gstep).reshape(nb, H + 1, nu).transpose(0, 2, 1)
+                M, act = _project_batch(M - a @ L, beta_rows, zero_rows, ctrl.projection)
+                if act is not None:
+                    active_steps += act
+            p = u + d[:, t]
+            v = p.copy() if groups else p
+            for k, g in enumerate(groups):
+                if g.static:
+                    v[g.rows] += p[g.rows] @ g.step
+                else:
+                    Z = np.concatenate((xd[k], p[g.rows]), axis=1) @ g.step
+                    xd[k] = Z[:, :g.nstates]
+                    v[g.rows] += Z[:, g.nstates:]
+            S = np.concatenate((S, u, v), axis=1) @ Pstep
+            bar.update(t + 1)
+    W = hist[:, N - 1::-1]  # ŵ_0 … ŵ_{N-1}
+    return {
+        "x": X, "u": U, "w": np.ascontiguousarray(W), "M": Ms, "cost": C,
+        "diverged_at": diverged_at, "active": active_steps, "N": N,
+    }
+
+
+def _finish(raw: dict[str, Any], b: int) -> dict[str, Any]:
+    """Extract run ``b`` from engine output, NaN-filling after divergence."""
+    out = {k: np.array(raw[k][b], dtype=float) for k in ("x", "u", "w", "M", "cost")}
+    N = raw["N"]
+    k = int(raw["diverged_at"][b])
+    for key, arr in out.items():
+        if arr.shape[0] < N:  # the scalar engine stops early
+            full = np.full((N,) + arr.shape[1:], np.nan)
+            full[:arr.shape[0]] = arr
+            out[key] = arr = full
+        if k >= 0:
+            arr[k:] = np.nan
+    out["diverged_at"] = None if k < 0 else k
+    out["active"] = int(raw["active"][b])
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# public entry points
+# --------------------------------------------------------------------------------------------
+def simulate(
+    controller: OCOController | Mapping[str, Any],
+    *,
+    Delta: Any = None,
+    disturbance: Any = "step",
+    T: int | None = None,
+    seed: int | np.random.Generator | None = None,
+    divergence_threshold: float = DIVERGENCE_THRESHOLD,
+    engine: str = "auto",
+) -> Trajectory:
+    """Simulate the OCO controller on the true plant ``G (I + Δ)`` (module docstring).
+
+    Parameters
+    ----------
+    controller : OCOController or mapping
+        The controller, or its constructor arguments (``A, B, K, H, eta, Q, R``, …). Its running
+        state is not used or changed.
+    Delta : system, optional
+        Uncertainty ``Δ`` (``nu × nu`` discrete LTI system in any form
+        :func:`robust_oco_cert.systems.as_system` accepts; a static gain too). ``None``: the
+        perfect model ``Δ = 0``.
+    disturbance : {"step", "sinusoid", "random"} or array_like, optional
+        ``"step"`` (default): the paper's ±100 step (:func:`step_disturbance`); ``"sinusoid"``:
+        :func:`sinusoid_disturbance` with its defaults; ``"random"``: :func:`random_disturbance`
+        with ``seed``; or an array of shape ``(T + 1,)`` (``nu = 1``) or ``(T + 1, nu)``.
+    T : int, optional
+        Horizon; default the disturbance array's length minus one, or 1000 for a named one.
+    seed : int or numpy.random.Generator, optional
+        Required for ``disturbance="random"``.
+    divergence_threshold : float, optional
+        Factor of the divergence criterion (module docstring); default 1e6.
+    engine : {"auto", "scalar", "batch"}, optional
+        Implementation (module docstring). ``"scalar"`` raises :class:`InputError` where it does
+        not apply.
+
+    Returns
+    -------
+    Trajectory
+
+    Examples
+    --------
+    >>> c = OCOController(0.9, 0.1, 0.15, H=1, eta=5e-4, Q=1.0, R=0.1, beta=0.0)
+    >>> traj = simulate(c, T=1000)
+    >>> traj.diverged, round(traj.average_cost, 1)
+    (False, 7365.4)
+    """
+    ctrl = _resolve_controller(controller)
+    check_options(engine, "engine", ENGINES)
+    d = _resolve_disturbance(disturbance, T, ctrl.nu, seed)
+    delta = _resolve_delta(Delta, ctrl.nu, "Delta")
+    thr = _check_threshold(divergence_threshold) * max(1.0, float(np.max(np.abs(d))))
+    scalar = _scalar_applies(ctrl)
+    if engine == "scalar" and not scalar:
+        raise InputError(
+            "engine='scalar' needs nx = nu = H = 1, the one-step estimator and projection "
+            f"'exact' or 'radial'; found nx={ctrl.nx}, nu={ctrl.nu}, H={ctrl.H}, "
+            f"projection={ctrl.projection!r}; use engine='batch'"
+        )
+    use_scalar = scalar and engine != "batch"
+    if use_scalar:
+        raw = _run_scalar(ctrl, delta, d, thr)
+    else:
+        raw = _run_batch(ctrl, np.array([ctrl.beta]), [delta], d[None], np.array([thr]))
+    r = _finish(raw, 0)
+    div = r["diverged_at"] is not None
+    avg = math.inf if div else float(np.sum(r["cost"]) / (d.shape[0] - 1))
+    return Trajectory(
+        states=_ro(r["x"]), inputs=_ro(r["u"]), w_hat=_ro(r["w"]), gains=_ro(r["M"]),
+        disturbance=_ro(d), cost=_ro(r["cost"]), average_cost=avg, diverged=div,
+        diverged_at=r["diverged_at"], divergence_threshold=thr, projection_steps=r["active"],
+        beta=ctrl.beta, engine="scalar" if use_scalar else "batch",
+    )
+
+
+def beta_sweep(
+    controller: OCOController | Mapping[str, Any],
+    betas: Any,
+    *,
+    plants: Mapping[str, Any] | None = None,
+    disturbance: Any = "step",
+    T: int | None = None,
+    seed: int | np.random.Generator | None = None,
+    divergence_threshold: float = DIVERGENCE_THRESHOLD,
+    progress: bool = False,
+) -> BetaSweep:
+    """Simulate every (plant, β) pair as one vectorised batch (one Python loop over time).
+
+    Parameters
+    ----------
+    controller : OCOController or mapping
+        Controller; its ``beta`` is replaced by each value of ``betas`` (its ``M0`` is projected
+        onto each ball).
+    betas : array_like of float
+        β values (``≥ 0``, ``inf`` allowed).
+    plants : mapping of str to system or None, optional
+        Named uncertainties ``Δ`` (``None`` = perfect model); default ``{"perfect": None}``.
+        For the paper: ``{"perfect": None, "imperfect": example.Delta}``.
+    disturbance, T, seed, divergence_threshold
+        As in :func:`simulate`; the same disturbance drives every run.
+    progress : bool, optional
+        Print a progress bar on stderr.
+
+    Returns
+    -------
+    BetaSweep
+
+    Examples
+    --------
+    >>> c = OCOController(0.9, 0.1, 0.15, H=1, eta=5e-4, Q=1.0, R=0.1)
+    >>> sw = beta_sweep(c, [0.0, 1.0], T=200)
+    >>> sw.average_cost.shape, bool(sw.diverged.any())
+    ((1, 2), False)
+    """
+    ctrl = _resolve_controller(controller)
+    try:
+        b = np.array(betas, dtype=float).ravel()
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"betas must be an array of numbers; found {betas!r}") from exc
+    if b.size == 0:
+        raise InputError("betas must contain at least one value")
+    if np.any(np.isnan(b)) or np.any(b < 0):
+        raise InputError(f"betas must be >= 0 (inf allowed) and not NaN; found {b.tolist()}")
+    plants = {"perfect": None} if plants is None else dict(plants)
+    if not plants:
+        raise InputError("plants must name at least one plant")
+    names = tuple(str(k) for k in plants)
+    deltas = [_resolve_delta(v, ctrl.nu, f"plants[{k!r}]") for k, v in plants.items()]
+    d = _resolve_disturbance(disturbance, T, ctrl.nu, seed)
+    thr = _check_threshold(divergence_threshold) * max(1.0, float(np.max(np.abs(d))))
+    nP, nB = len(names), b.size
+    run_beta = np.tile(b, nP)
+    run_delta = [deltas[i] for i in range(nP) for _ in range(nB)]
+    nb = nP * nB
+    raw = _run_batch(
+        ctrl, run_beta, run_delta, np.broadcast_to(d, (nb,) + d.shape), np.full(nb, thr),
+        progress=progress,
+    )
+    N = raw["N"]
+    k = raw["diverged_at"]
+    cost = raw["cost"].copy()
+    X, Ms = raw["x"], raw["M"]
+    peak = np.empty(nb)
+    gmax = np.empty(nb)
+    for i in range(nb):
+        stop = N if k[i] < 0 else k[i]
+        cost[i, stop:] = np.nan
+        peak[i] = float(np.abs(X[i, :stop]).max()) if stop else 0.0
+        gmax[i] = float(np.abs(Ms[i, :stop]).sum(axis=2).max()) if stop else 0.0
+    avg = np.where(k < 0, np.nansum(cost, axis=1) / (N - 1), np.inf)
+    shape = (nP, nB)
+    return BetaSweep(
+        betas=_ro(b.copy()), plants=names, average_cost=_ro(avg.reshape(shape)),
+        diverged=_ro((k >= 0).reshape(shape)), diverged_at=_ro(k.reshape(shape).copy()),
+        peak_state=_ro(peak.reshape(shape)), max_gain_norm=_ro(gmax.reshape(shape)),
+        projection_steps=_ro(raw["active"].reshape(shape).copy()),
+        cost=_ro(cost.reshape(shape + (N,))), divergence_threshold=_ro(np.full(shape, thr)),
+    )
