@@ -28,11 +28,21 @@ from .lft import (
     build_lft,
     closed_loop_with_delta,
 )
+from .oco import OCOController
 from .projections import (
     PROJECTION_METHODS,
     induced_inf_norm,
     project_linf_ball,
     project_rows_l1,
+)
+from .simulate import (
+    BetaSweep,
+    Trajectory,
+    beta_sweep,
+    random_disturbance,
+    simulate,
+    sinusoid_disturbance,
+    step_disturbance,
 )
 from .systems import DiscreteSystem, as_system, impulse_response, series, spectral_radius
 
@@ -67,4 +77,12 @@ __all__ = [
     "build_lft",
     "closed_loop_with_delta",
     "lai_seiler",
+    "OCOController",
+    "BetaSweep",
+    "Trajectory",
+    "beta_sweep",
+    "random_disturbance",
+    "simulate",
+    "sinusoid_disturbance",
+    "step_disturbance",
 ]

@@ -28,8 +28,13 @@ Engines. Two implementations of the same loop are provided and tested against ea
     (MIMO, any ``H``, any estimator and projection). :func:`beta_sweep` runs all its β values and
     plants as one batch.
 
-``engine="auto"`` picks ``"scalar"`` where it applies. The gradient is the closed form of
-:mod:`robust_oco_cert.oco` in both engines.
+``"reference"``
+    The straightforward per-step loop: :meth:`OCOController.step` on a fresh copy of the
+    controller and the plant in numpy, one call per step. It is the slow anchor that the tests
+    and ``benchmarks/bench_simulate.py`` compare the two fast engines against.
+
+``engine="auto"`` picks ``"scalar"`` where it applies, else ``"batch"``. The gradient is the
+closed form of :mod:`robust_oco_cert.oco` in every engine.
 """
 
 from __future__ import annotations
@@ -65,7 +70,7 @@ __all__ = [
 #: Default divergence factor: diverged once ``max(‖x_t‖∞, ‖u_t‖∞) > 1e6 · max(1, ‖d‖∞)``.
 DIVERGENCE_THRESHOLD = 1e6
 #: Accepted values of ``engine``.
-ENGINES: tuple[str, ...] = ("auto", "scalar", "batch")
+ENGINES: tuple[str, ...] = ("auto", "scalar", "batch", "reference")
 #: Named disturbances accepted by :func:`simulate` and :func:`beta_sweep`.
 DISTURBANCES: tuple[str, ...] = ("step", "sinusoid", "random")
 #: Horizon used when neither ``T`` nor a disturbance array gives one (the paper's ``T``).
@@ -279,7 +284,7 @@ class Trajectory:
     beta : float
         Radius of 𝓜 used.
     engine : str
-        ``"scalar"`` or ``"batch"``.
+        ``"scalar"``, ``"batch"`` or ``"reference"``.
     """
 
     states: np.ndarray
@@ -509,6 +514,42 @@ def _run_scalar(
     }
 
 
+def _run_reference(
+    ctrl: OCOController, delta: DiscreteSystem | None, d: np.ndarray, thr: float
+) -> dict[str, Any]:
+    """Run the loop of the module docstring step by step through :meth:`OCOController.step`."""
+    c = ctrl.replace()  # fresh running state; the caller's controller is not touched
+    N, nu = d.shape
+    nx = ctrl.nx
+    X, U, Wh = np.full((N, nx), np.nan), np.full((N, nu), np.nan), np.full((N, nx), np.nan)
+    Ms, C = np.full((N,) + ctrl.M0.shape, np.nan), np.full(N, np.nan)
+    x = np.zeros(nx)
+    xd = np.zeros(0 if delta is None else delta.nstates)
+    diverged_at, active = -1, 0
+    for t in range(N):
+        M = c.gains
+        u = c.step(x)
+        if not (np.all(np.isfinite(u)) and max(np.max(np.abs(x)), np.max(np.abs(u))) <= thr):
+            diverged_at = t
+            break
+        w = c.w_hat
+        X[t], U[t], Wh[t], Ms[t] = x, u, w[-1], M
+        C[t] = x @ ctrl.Q @ x + u @ ctrl.R @ u
+        if ctrl.learn:
+            V = M - ctrl.eta * ctrl.ideal_gradient(M, w)
+            active += int(np.abs(V).sum(axis=1).max() > ctrl.beta)
+        p = u + d[t]
+        q = np.zeros(nu)
+        if delta is not None:
+            q = delta.C @ xd + delta.D @ p
+            xd = delta.A @ xd + delta.B @ p
+        x = ctrl.A @ x + ctrl.B @ (p + q)
+    return {
+        "x": X[None], "u": U[None], "w": Wh[None], "M": Ms[None], "cost": C[None],
+        "diverged_at": np.array([diverged_at]), "active": np.array([active]), "N": N,
+    }
+
+
 def _project_batch(
     V: np.ndarray, beta_rows: np.ndarray, zero_rows: np.ndarray, method: str
 ) -> tuple[np.ndarray, np.ndarray | None]:
@@ -660,11 +701,12 @@ def _run_batch(
     )
     # hist[:, N-1-s] = ŵ_s for s = N-1 … -2H (time reversed, zeros before the start), so that
     # the stacked window W_τ = [ŵ_τ; …; ŵ_{τ-H+1}] is the contiguous slice hist[:, N-1-τ : +H].
+    # It is working memory (zeroed for a diverged run); the record of ŵ is Wr.
     P = N + 2 * H
     hist = np.zeros((nb, P, nx))
     s0, s1, s2 = hist.strides
     win = as_strided(hist, shape=(nb, P - H + 1, nw), strides=(s0, s1, s2), writeable=False)
-    X, U = np.empty((nb, N, nx)), np.empty((nb, N, nu))
+    X, U, Wr = np.empty((nb, N, nx)), np.empty((nb, N, nu)), np.empty((nb, N, nx))
     Ms, C = np.empty((nb, N, nu, nw)), np.empty((nb, N))
     diverged_at = np.full(nb, -1)
     active_steps = np.zeros(nb, dtype=int)
@@ -699,7 +741,7 @@ def _run_batch(
                     arr[bad] = 0.0
                 for g, z in zip(groups, xd, strict=True):
                     z[bad[g.rows]] = 0.0
-            X[:, t], U[:, t], Ms[:, t] = x, u, M
+            X[:, t], U[:, t], Wr[:, t], Ms[:, t] = x, u, hist[:, i0], M
             C[:, t] = np.einsum("bi,bi->b", XU @ QR, XU)
             if learn:
                 Y0 = np.concatenate(
@@ -720,9 +762,8 @@ def _run_batch(
                     v[g.rows] += Z[:, g.nstates:]
             S = np.concatenate((S, u, v), axis=1) @ Pstep
             bar.update(t + 1)
-    W = hist[:, N - 1::-1]  # ŵ_0 … ŵ_{N-1}
     return {
-        "x": X, "u": U, "w": np.ascontiguousarray(W), "M": Ms, "cost": C,
+        "x": X, "u": U, "w": Wr, "M": Ms, "cost": C,
         "diverged_at": diverged_at, "active": active_steps, "N": N,
     }
 
@@ -778,7 +819,7 @@ def simulate(
         Required for ``disturbance="random"``.
     divergence_threshold : float, optional
         Factor of the divergence criterion (module docstring); default 1e6.
-    engine : {"auto", "scalar", "batch"}, optional
+    engine : {"auto", "scalar", "batch", "reference"}, optional
         Implementation (module docstring). ``"scalar"`` raises :class:`InputError` where it does
         not apply.
 
@@ -805,9 +846,11 @@ def simulate(
             f"'exact' or 'radial'; found nx={ctrl.nx}, nu={ctrl.nu}, H={ctrl.H}, "
             f"projection={ctrl.projection!r}; use engine='batch'"
         )
-    use_scalar = scalar and engine != "batch"
-    if use_scalar:
+    used = engine if engine != "auto" else ("scalar" if scalar else "batch")
+    if used == "scalar":
         raw = _run_scalar(ctrl, delta, d, thr)
+    elif used == "reference":
+        raw = _run_reference(ctrl, delta, d, thr)
     else:
         raw = _run_batch(ctrl, np.array([ctrl.beta]), [delta], d[None], np.array([thr]))
     r = _finish(raw, 0)
@@ -817,7 +860,7 @@ def simulate(
         states=_ro(r["x"]), inputs=_ro(r["u"]), w_hat=_ro(r["w"]), gains=_ro(r["M"]),
         disturbance=_ro(d), cost=_ro(r["cost"]), average_cost=avg, diverged=div,
         diverged_at=r["diverged_at"], divergence_threshold=thr, projection_steps=r["active"],
-        beta=ctrl.beta, engine="scalar" if use_scalar else "batch",
+        beta=ctrl.beta, engine=used,
     )
 
 

@@ -1,0 +1,468 @@
+"""Tests of robust_oco_cert.simulate: closed loop, engines, disturbances, divergence, β sweeps."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from robust_oco_cert import DimensionError, InputError
+from robust_oco_cert.examples import lai_seiler
+from robust_oco_cert.lft import Estimator
+from robust_oco_cert.oco import OCOController
+from robust_oco_cert.simulate import (
+    BetaSweep,
+    Trajectory,
+    beta_sweep,
+    random_disturbance,
+    simulate,
+    sinusoid_disturbance,
+    step_disturbance,
+)
+from robust_oco_cert.systems import DiscreteSystem, impulse_response, spectral_radius
+
+#: Two implementations of the same arithmetic (different summation order / FMA): relative
+#: agreement on non-chaotic runs.
+ENGINE_RTOL = 1e-9
+#: Simulation vs convolution of the closed-loop impulse response (sums of T products).
+CONV_RTOL = 1e-9
+#: Exact reconstruction w_t = B d_{t-1}: rounding relative to the signal scale.
+RECON_RTOL = 1e-12
+
+
+def example_controller(realization: str = "output", **changes) -> tuple[OCOController, object]:
+    ex = lai_seiler(realization)
+    c = OCOController(ex.A, ex.B, ex.K, H=ex.H, eta=ex.eta, Q=ex.Q, R=ex.R)
+    return (c.replace(**changes) if changes else c), ex
+
+
+def mimo_problem(seed: int = 0, H: int = 2):
+    """A 3-state, 2-input plant with a stable 2-state 2x2 uncertainty."""
+    rng = np.random.default_rng(seed)
+    Acl = rng.standard_normal((3, 3))
+    Acl *= 0.7 / spectral_radius(Acl)
+    B = rng.standard_normal((3, 2))
+    K = 0.2 * rng.standard_normal((2, 3))
+    c = OCOController(Acl + B @ K, B, K, H=H, eta=2e-3, Q=np.eye(3), R=0.1 * np.eye(2))
+    Ad = rng.standard_normal((2, 2))
+    Ad *= 0.5 / spectral_radius(Ad)
+    Delta = DiscreteSystem(Ad, 0.2 * rng.standard_normal((2, 2)), 0.2 * rng.standard_normal((2, 2)),
+                           0.1 * rng.standard_normal((2, 2)))
+    return c, Delta
+
+
+def frozen_loop(ctrl: OCOController, M: np.ndarray, Delta: DiscreteSystem | None) -> DiscreteSystem:
+    """Closed loop d -> x for the static gain M, built independently of the simulator.
+
+    State z = [x; x_Delta; x_{t-1}; u_{t-1}; w_{t-1}; ...; w_{t-H+1}]; the estimate is formed as
+    w_t = x_t - A x_{t-1} - B u_{t-1} (eq. what) and u_t = -K x_t + sum_i M^[i] w_{t-i}. The
+    matrices are obtained by evaluating the (linear) one-step map on unit vectors.
+    """
+    A, B, K, H = ctrl.A, ctrl.B, ctrl.K, ctrl.H
+    nx, nu = B.shape
+    D = Delta if Delta is not None else DiscreteSystem(np.zeros((0, 0)), np.zeros((0, nu)),
+                                                       np.zeros((nu, 0)), np.zeros((nu, nu)))
+    nd = D.nstates
+    sizes = [nx, nd, nx, nu, (H - 1) * nx]
+    nz = sum(sizes)
+
+    def one_step(z, d):
+        x, xd, xp, up, wh = np.split(z, np.cumsum(sizes)[:-1])
+        w = x - A @ xp - B @ up
+        W = np.concatenate([w, wh])
+        u = -K @ x + M @ W
+        p = u + d
+        q = D.C @ xd + D.D @ p
+        z_next = np.concatenate([A @ x + B @ (p + q), D.A @ xd + D.B @ p, x, u, W[:(H - 1) * nx]])
+        return z_next, x
+
+    Acl = np.column_stack([one_step(e, np.zeros(nu))[0] for e in np.eye(nz)])
+    Bcl = np.column_stack([one_step(np.zeros(nz), e)[0] for e in np.eye(nu)])
+    Ccl = np.column_stack([one_step(e, np.zeros(nu))[1] for e in np.eye(nz)])
+    return DiscreteSystem(Acl, Bcl, Ccl, np.zeros((nx, nu)))
+
+
+def convolve(sys: DiscreteSystem, d: np.ndarray) -> np.ndarray:
+    """x_t = sum_k h[k] d_{t-k}, entry by entry with np.convolve (truncated to t <= T)."""
+    N = d.shape[0]
+    h = impulse_response(sys, N)  # (N, ny, nu)
+    out = np.zeros((N, h.shape[1]))
+    for i in range(h.shape[1]):
+        for j in range(h.shape[2]):
+            out[:, i] += np.convolve(h[:, i, j], d[:, j])[:N]
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# the estimator, beta = 0, beta = inf, fixed M
+# ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("engine", ["scalar", "batch", "reference"])
+@pytest.mark.parametrize("disturbance", ["step", "random"])
+def test_perfect_model_estimator_reconstructs_B_d_exactly(engine, disturbance):
+    # SPEC 1 / paper Section IV-A: with Delta = 0, w_t = B d_{t-1} (and w_0 = 0), here under
+    # U-OCO learning (beta = inf) so u varies.
+    c, ex = example_controller("scaled")
+    tr = simulate(c, disturbance=disturbance, seed=1, T=300, engine=engine)
+    assert not tr.diverged
+    expected = np.vstack([np.zeros((1, 1)), tr.disturbance[:-1] @ c.B.T])
+    scale = np.max(np.abs(tr.states))
+    np.testing.assert_allclose(tr.w_hat, expected, rtol=0, atol=RECON_RTOL * scale)
+
+
+@pytest.mark.parametrize("engine", ["batch", "reference"])
+def test_perfect_model_estimator_mimo(engine):
+    c, _ = mimo_problem(3, H=3)
+    d = random_disturbance(200, seed=5, scale=1.0, nu=2)
+    tr = simulate(c, disturbance=d, engine=engine)
+    assert not tr.diverged
+    expected = np.vstack([np.zeros((1, 3)), tr.disturbance[:-1] @ c.B.T])
+    np.testing.assert_allclose(tr.w_hat, expected, rtol=0,
+                               atol=RECON_RTOL * np.max(np.abs(tr.states)))
+    with_delta = simulate(c, Delta=mimo_problem(3, H=3)[1], disturbance=d)
+    assert not np.allclose(with_delta.w_hat, expected, atol=1e-6)  # Delta != 0 breaks it
+
+
+@pytest.mark.parametrize("realization", ["output", "scaled"])
+@pytest.mark.parametrize("imperfect", [False, True])
+def test_beta_zero_is_pure_state_feedback(realization, imperfect):
+    c, ex = example_controller(realization, beta=0.0)
+    Delta = ex.Delta if imperfect else None
+    tr = simulate(c, Delta=Delta)
+    sf = convolve(frozen_loop(c, np.zeros((1, 1)), Delta), ex.disturbance()[:, None])
+    np.testing.assert_allclose(tr.states, sf, rtol=CONV_RTOL, atol=1e-9)
+    np.testing.assert_allclose(tr.inputs, -0.15 * sf, rtol=CONV_RTOL, atol=1e-9)
+    assert np.all(tr.gains == 0.0)
+    sweep = beta_sweep(c, [0.0], plants={"p": Delta})
+    assert sweep.average_cost[0, 0] == pytest.approx(tr.average_cost, rel=ENGINE_RTOL)
+
+
+def unconstrained_loop(ctrl: OCOController, Delta, d: np.ndarray) -> np.ndarray:
+    """OPGD with no projection at all (M - eta grad), plant in numpy; returns the states."""
+    x = np.zeros(ctrl.nx)
+    xd = np.zeros(0 if Delta is None else Delta.nstates)
+    M = np.zeros_like(ctrl.M0)
+    w = np.zeros((2 * ctrl.H, ctrl.nx))
+    x_prev, u_prev = np.zeros(ctrl.nx), np.zeros(ctrl.nu)
+    xs = []
+    for t in range(d.shape[0]):
+        w = np.vstack([w[1:], x - ctrl.A @ x_prev - ctrl.B @ u_prev])
+        u = -ctrl.K @ x + M @ w[::-1][:ctrl.H].reshape(-1)
+        xs.append(x)
+        M = M - ctrl.eta * ctrl.ideal_gradient(M, w)
+        p = u + d[t]
+        q = np.zeros(ctrl.nu)
+        if Delta is not None:
+            q = Delta.C @ xd + Delta.D @ p
+            xd = Delta.A @ xd + Delta.B @ p
+        x_prev, u_prev = x, u
+        x = ctrl.A @ x + ctrl.B @ (p + q)
+    return np.array(xs)
+
+
+@pytest.mark.parametrize("case", ["paper-output", "mimo-H2"])
+def test_beta_inf_is_unconstrained(case):
+    if case == "paper-output":
+        c, ex = example_controller("output")
+        Delta, d = ex.Delta, ex.disturbance()[:, None]
+    else:
+        c, Delta = mimo_problem(1, H=2)
+        d = sinusoid_disturbance(400, nu=2, period=37.0, amplitude=1.0)
+    tr = simulate(c, Delta=Delta, disturbance=d)
+    assert tr.projection_steps == 0 and not tr.diverged
+    ref = unconstrained_loop(c, Delta, d)
+    np.testing.assert_allclose(tr.states, ref, rtol=ENGINE_RTOL, atol=1e-9 * np.abs(ref).max())
+    # a finite beta that is never reached gives the same run through the projection code path
+    huge = simulate(c.replace(beta=1e300), Delta=Delta, disturbance=d)
+    np.testing.assert_array_equal(huge.states, tr.states)
+
+
+@pytest.mark.parametrize("engine", ["scalar", "batch", "reference"])
+def test_fixed_gain_matches_impulse_response_convolution_siso(engine):
+    c, ex = example_controller("output", M0=[[-0.6]], learn=False)
+    loop = frozen_loop(c, c.M0, ex.Delta)
+    assert spectral_radius(loop.A) < 1.0
+    d = ex.disturbance()[:, None]
+    tr = simulate(c, Delta=ex.Delta, disturbance=d, engine=engine)
+    np.testing.assert_allclose(tr.states, convolve(loop, d), rtol=CONV_RTOL, atol=1e-9)
+    assert np.all(tr.gains == -0.6)
+
+
+@pytest.mark.parametrize("H", [1, 3])
+def test_fixed_gain_matches_impulse_response_convolution_mimo(H):
+    c, Delta = mimo_problem(2, H=H)
+    M = 0.05 * np.random.default_rng(0).standard_normal((2, 3 * H))
+    c = c.replace(M0=M, learn=False)
+    loop = frozen_loop(c, M, Delta)
+    assert spectral_radius(loop.A) < 1.0
+    d = random_disturbance(150, seed=3, nu=2)
+    tr = simulate(c, Delta=Delta, disturbance=d)
+    ref = convolve(loop, d)
+    np.testing.assert_allclose(tr.states, ref, rtol=CONV_RTOL, atol=1e-9 * np.abs(ref).max())
+
+
+# ------------------------------------------------------------------------------------------
+# engines agree with each other; paper vs consistent index
+# ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("beta", [0.0, 0.4, 1.5, math.inf])
+@pytest.mark.parametrize("imperfect", [False, True])
+@pytest.mark.parametrize("ideal_index", ["consistent", "paper"])
+@pytest.mark.parametrize("projection", ["exact", "radial"])
+def test_scalar_batch_reference_agree(beta, imperfect, ideal_index, projection):
+    c, ex = example_controller("output", beta=beta, ideal_index=ideal_index,
+                               projection=projection)
+    Delta = ex.Delta if imperfect else None
+    runs = [simulate(c, Delta=Delta, T=400, engine=e) for e in ("scalar", "batch", "reference")]
+    for other in runs[1:]:
+        for name in ("states", "inputs", "w_hat", "gains", "cost"):
+            np.testing.assert_allclose(getattr(other, name), getattr(runs[0], name),
+                                       rtol=ENGINE_RTOL, atol=1e-10)
+        assert other.projection_steps == runs[0].projection_steps
+
+
+@pytest.mark.parametrize("projection", ["exact", "radial"])
+@pytest.mark.parametrize("ideal_index", ["consistent", "paper"])
+def test_batch_matches_reference_mimo(projection, ideal_index):
+    c, Delta = mimo_problem(4, H=3)
+    c = c.replace(beta=0.3, projection=projection, ideal_index=ideal_index)
+    d = sinusoid_disturbance(250, nu=2, period=23.0, amplitude=5.0)
+    a = simulate(c, Delta=Delta, disturbance=d, engine="batch")
+    b = simulate(c, Delta=Delta, disturbance=d, engine="reference")
+    assert a.projection_steps == b.projection_steps > 0
+    for name in ("states", "inputs", "w_hat", "gains"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=ENGINE_RTOL,
+                                   atol=1e-11)
+
+
+def test_batch_matches_reference_with_feedthrough_estimator():
+    A, B, K = np.array([[0.5, 0.1], [0.0, 0.3]]), np.array([[1.0], [0.5]]), np.array([[0.2, 0.1]])
+    est = Estimator(Ae=[[0.2]], Be1=[[0.1, -0.3]], Be2=[[0.4]], Ce=[[1.0], [0.5]],
+                    De1=np.eye(2), De2=[[0.3], [-0.2]])
+    c = OCOController(A, B, K, H=2, eta=1e-3, Q=np.eye(2), R=1.0, estimator=est, beta=0.8)
+    Delta = DiscreteSystem([[0.4]], [[0.3]], [[0.5]], [[0.1]])
+    d = random_disturbance(200, seed=9, scale=2.0)
+    a = simulate(c, Delta=Delta, disturbance=d)
+    b = simulate(c, Delta=Delta, disturbance=d, engine="reference")
+    assert a.engine == "batch"
+    np.testing.assert_allclose(a.states, b.states, rtol=ENGINE_RTOL, atol=1e-12)
+    np.testing.assert_allclose(a.gains, b.gains, rtol=ENGINE_RTOL, atol=1e-12)
+
+
+def test_cvxpy_projection_matches_exact():
+    c, Delta = mimo_problem(6, H=2)
+    c = c.replace(beta=0.2, eta=0.05)
+    d = sinusoid_disturbance(25, nu=2, period=7.0, amplitude=3.0)
+    a = simulate(c, Delta=Delta, disturbance=d)
+    b = simulate(c.replace(projection="cvxpy"), Delta=Delta, disturbance=d)
+    assert a.projection_steps > 0
+    np.testing.assert_allclose(b.states, a.states, rtol=1e-5, atol=1e-6)
+
+
+def test_radial_and_exact_differ_when_a_row_has_several_entries():
+    c, Delta = mimo_problem(6, H=2)
+    d = sinusoid_disturbance(200, nu=2, period=19.0, amplitude=3.0)
+    exact = simulate(c.replace(beta=0.2), Delta=Delta, disturbance=d)
+    radial = simulate(c.replace(beta=0.2, projection="radial"), Delta=Delta, disturbance=d)
+    assert not np.allclose(exact.gains, radial.gains)
+    for tr in (exact, radial):
+        assert np.abs(tr.gains).sum(axis=2).max() <= 0.2 * (1 + 1e-9)
+
+
+def test_paper_and_consistent_runs_differ_only_through_the_ideal_state():
+    # Both conventions share the loop; with a constant estimate they coincide, so on the
+    # perfect plant with the step disturbance the runs agree until the first change of w
+    # (w_0 = 0 -> w_1 = B d_0: M_1 already differs) -- check that the difference starts there
+    # and that it equals the documented gradient difference at t = 1.
+    c, ex = example_controller("output")
+    p = c.replace(ideal_index="paper")
+    a, b = simulate(c, T=50), simulate(p, T=50)
+    assert a.gains[1, 0, 0] == 0.0 == b.gains[1, 0, 0]  # t = 0: w_{-1} = w_0 = 0, no gradient
+    w = np.array([[0.0], [a.w_hat[1, 0]]])  # window (w_0, w_1) used at t = 1
+    assert a.gains[2, 0, 0] == pytest.approx(c.update(a.gains[1], w)[0, 0], rel=1e-12)
+    assert b.gains[2, 0, 0] == pytest.approx(p.update(b.gains[1], w)[0, 0], rel=1e-12)
+    assert a.gains[2, 0, 0] != b.gains[2, 0, 0]
+    np.testing.assert_array_equal(a.states[:3], b.states[:3])
+
+
+# ------------------------------------------------------------------------------------------
+# divergence
+# ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("engine", ["scalar", "batch", "reference"])
+def test_u_oco_diverges_on_scaled_imperfect_plant(engine):
+    c, ex = example_controller("scaled")
+    tr = simulate(c, Delta=ex.Delta, engine=engine)
+    assert tr.diverged and tr.average_cost == math.inf and tr.total_cost == math.inf
+    k = tr.diverged_at
+    assert 0 < k < 1000
+    assert np.all(np.isnan(tr.states[k:])) and np.all(np.isfinite(tr.states[:k]))
+    assert np.all(np.isnan(tr.cost[k:]))
+    assert tr.divergence_threshold == 1e6 * 100.0
+    assert max(np.abs(tr.states[:k]).max(), np.abs(tr.inputs[:k]).max()) <= 1e8
+
+
+def test_divergence_step_of_an_unstable_fixed_gain_loop():
+    # A frozen gain that destabilises the true loop: diverged_at is the first t with
+    # |x_t| or |u_t| above the threshold, computed from the impulse response.
+    c, ex = example_controller("output", M0=[[-3.0]], learn=False)
+    loop = frozen_loop(c, c.M0, ex.Delta)
+    assert spectral_radius(loop.A) > 1.0
+    d = ex.disturbance()[:, None]
+    x = convolve(loop, d)[:, 0]
+    tr = simulate(c, Delta=ex.Delta, divergence_threshold=1e3)
+    first = int(np.argmax(np.abs(x) > 1e5))
+    assert tr.diverged and tr.diverged_at <= first  # u_t = -Kx + M w may cross first
+    np.testing.assert_allclose(tr.states[:tr.diverged_at, 0], x[:tr.diverged_at], rtol=CONV_RTOL)
+
+
+# ------------------------------------------------------------------------------------------
+# beta sweep
+# ------------------------------------------------------------------------------------------
+def test_sweep_equals_individual_runs():
+    c, ex = example_controller("output")
+    betas = np.array([0.0, 0.3, 0.8, 1.5, 10.0, math.inf])
+    sw = beta_sweep(c, betas, plants={"perfect": None, "imperfect": ex.Delta})
+    assert isinstance(sw, BetaSweep) and sw.plants == ("perfect", "imperfect")
+    for i, D in enumerate([None, ex.Delta]):
+        for j, b in enumerate(betas):
+            tr = simulate(c.replace(beta=b), Delta=D)
+            assert sw.average_cost[i, j] == pytest.approx(tr.average_cost, rel=ENGINE_RTOL)
+            assert sw.projection_steps[i, j] == tr.projection_steps
+            np.testing.assert_allclose(sw.cost[i, j], tr.cost, rtol=ENGINE_RTOL, atol=1e-9)
+            assert sw.peak_state[i, j] == pytest.approx(tr.peak_state, rel=ENGINE_RTOL)
+
+
+def test_sweep_divergence_flags_equal_individual_runs():
+    # scaled realization, imperfect plant: these beta values diverge within ~300 steps
+    c, ex = example_controller("scaled")
+    betas = np.array([0.0, 4.5, 10.0, math.inf])
+    sw = beta_sweep(c, betas, plants={"imperfect": ex.Delta})
+    for j, b in enumerate(betas):
+        tr = simulate(c.replace(beta=b), Delta=ex.Delta)
+        assert sw.diverged[0, j] == tr.diverged
+        assert sw.diverged_at[0, j] == (-1 if tr.diverged_at is None else tr.diverged_at)
+    assert sw.diverged[0].tolist() == [False, True, True, True]
+    assert np.isinf(sw.average_cost[0, 1:]).all()
+    np.testing.assert_array_equal(sw.stable_betas("imperfect"), [0.0])
+
+
+def test_sweep_mimo_equals_individual_runs():
+    c, Delta = mimo_problem(8, H=2)
+    d = sinusoid_disturbance(120, nu=2, period=17.0, amplitude=2.0)
+    betas = [0.0, 0.1, 0.5, math.inf]
+    sw = beta_sweep(c.replace(projection="radial"), betas, plants={"a": None, "b": Delta},
+                    disturbance=d)
+    for i, D in enumerate([None, Delta]):
+        for j, b in enumerate(betas):
+            tr = simulate(c.replace(beta=b, projection="radial"), Delta=D, disturbance=d)
+            np.testing.assert_allclose(sw.cost[i, j], tr.cost, rtol=ENGINE_RTOL, atol=1e-10)
+
+
+def test_sweep_progress_bar_and_result_api(capsys):
+    c, ex = example_controller("output")
+    sw = beta_sweep(c, [0.0, 1.0], plants={"perfect": None, "imperfect": ex.Delta}, T=100,
+                    progress=True)
+    err = capsys.readouterr().err
+    assert "simulating 4 runs" in err and "100%" in err
+    assert "perfect: 0/2 diverged; imperfect: 0/2 diverged" in repr(sw)
+    d = sw.to_dict()
+    json.dumps(d)
+    assert d["plants"] == ["perfect", "imperfect"] and d["T"] == 100
+    assert sw.index("imperfect") == 1
+    with pytest.raises(InputError, match="unknown plant"):
+        sw.index("other")
+
+
+@pytest.mark.parametrize(
+    ("betas", "match"),
+    [([], "at least one"), ([-1.0], "betas must be >= 0"), ([float("nan")], "not NaN"),
+     (["a"], "array of numbers")],
+)
+def test_sweep_bad_betas(betas, match):
+    c, _ = example_controller()
+    with pytest.raises(InputError, match=match):
+        beta_sweep(c, betas, T=10)
+
+
+def test_sweep_bad_plants():
+    c, _ = example_controller()
+    with pytest.raises(InputError, match="at least one plant"):
+        beta_sweep(c, [1.0], plants={}, T=10)
+    with pytest.raises(DimensionError, match=r"plants\['x'\] must be an nu x nu"):
+        beta_sweep(c, [1.0], plants={"x": np.eye(2)}, T=10)
+
+
+# ------------------------------------------------------------------------------------------
+# disturbances, inputs, result API
+# ------------------------------------------------------------------------------------------
+def test_disturbance_generators():
+    d = step_disturbance(1000)
+    assert d.shape == (1001, 1) and d[500, 0] == 100.0 and d[501, 0] == -100.0
+    np.testing.assert_array_equal(d[:, 0], lai_seiler().disturbance())  # the paper's step
+    assert step_disturbance(10, amplitude=2.0, switch=3, nu=2)[4].tolist() == [-2.0, -2.0]
+    s = sinusoid_disturbance(8, amplitude=1.0, period=8.0)
+    assert s[2, 0] == pytest.approx(1.0) and s.shape == (9, 1)
+    r1, r2 = random_disturbance(50, seed=4), random_disturbance(50, seed=4)
+    np.testing.assert_array_equal(r1, r2)
+    assert np.all(np.abs(random_disturbance(50, seed=1, scale=3.0)) <= 3.0)
+    with pytest.raises(InputError, match="T must be an integer >= 1"):
+        step_disturbance(0)
+    with pytest.raises(InputError, match="period must be positive"):
+        sinusoid_disturbance(5, period=0.0)
+
+
+def test_simulate_input_errors():
+    c, ex = example_controller()
+    with pytest.raises(InputError, match="needs an explicit seed"):
+        simulate(c, disturbance="random")
+    with pytest.raises(InputError, match="disturbance must be one of"):
+        simulate(c, disturbance="ramp")
+    with pytest.raises(DimensionError, match="T = 10 needs T \\+ 1 = 11"):
+        simulate(c, disturbance=np.ones(5), T=10)
+    with pytest.raises(DimensionError, match="shape \\(T \\+ 1, nu\\)"):
+        simulate(c, disturbance=np.ones((5, 2)))
+    with pytest.raises(DimensionError, match="at least 2 samples"):
+        simulate(c, disturbance=np.ones(1))
+    with pytest.raises(DimensionError, match="Delta must be an nu x nu"):
+        simulate(c, Delta=np.eye(2), T=5)
+    with pytest.raises(InputError, match="engine must be one of"):
+        simulate(c, engine="fast", T=5)
+    with pytest.raises(InputError, match="engine='scalar' needs"):
+        simulate(mimo_problem()[0], engine="scalar", disturbance=np.ones((5, 2)))
+    with pytest.raises(InputError, match="divergence_threshold must be positive"):
+        simulate(c, divergence_threshold=0.0, T=5)
+    with pytest.raises(InputError, match="must include A, B and K"):
+        simulate({"A": 0.9, "B": 0.1}, T=5)
+    with pytest.raises(InputError, match="OCOController or a mapping"):
+        simulate(3.0, T=5)
+
+
+def test_simulate_accepts_parameter_mapping_and_systems():
+    ex = lai_seiler()
+    params = {"A": ex.A, "B": ex.B, "K": ex.K, "H": 1, "eta": ex.eta, "Q": ex.Q, "R": ex.R,
+              "beta": 1.5}
+    a = simulate(params, Delta=ex.Delta)
+    b = simulate(OCOController(**params), Delta=(ex.Delta.A, ex.Delta.B, ex.Delta.C, ex.Delta.D))
+    assert a.average_cost == b.average_cost
+    static = simulate(params, Delta=0.1, T=50)  # a static uncertainty gain
+    assert not static.diverged
+
+
+def test_trajectory_api():
+    c, ex = example_controller("output", beta=1.5)
+    tr = simulate(c, Delta=ex.Delta)
+    assert isinstance(tr, Trajectory)
+    assert tr.T == 1000 and tr.time[-1] == 1000 and tr.states.shape == (1001, 1)
+    assert tr.gains.shape == (1001, 1, 1) and tr.cost.shape == (1001,)
+    assert tr.average_cost == pytest.approx(np.sum(tr.cost) / 1000)
+    assert tr.total_cost == pytest.approx(np.sum(tr.cost))
+    assert "bounded" in repr(tr) and "engine='scalar'" in repr(tr)
+    with pytest.raises(ValueError, match="read-only"):
+        tr.states[0, 0] = 1.0
+    d = tr.to_dict(signals=True)
+    json.dumps(d)
+    assert len(d["states"]) == 1001 and d["beta"] == 1.5
+    div = simulate(example_controller("scaled")[0], Delta=lai_seiler("scaled").Delta)
+    dd = div.to_dict(signals=True)
+    json.dumps(dd)
+    assert dd["average_cost"] is None and dd["states"][-1] == [None]
