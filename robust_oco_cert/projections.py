@@ -143,8 +143,9 @@ def project_rows_l1(V: np.ndarray, radius: float) -> np.ndarray:
     for hot loops (the OCO simulator calls it once per time step). The Frobenius-nearest point
     of 𝓜 = {M : ‖M‖_{∞→∞} ≤ radius} is obtained row by row; rows already inside are copied
     unchanged, and each row outside becomes ``sign(v) · max(|v| − θ, 0)`` with the threshold
-    ``θ > 0`` for which its ℓ1 norm is ``radius`` (sort-based, Duchi et al. 2008 [1]_),
-    computed for all active rows at once (no Python loop over rows).
+    ``θ > 0`` for which its ℓ1 norm is ``radius`` (sort-based, Duchi et al. 2008 [1]_, with
+    ``θ = max_j (Σ_{i≤j} u_i − radius)/j`` over the sorted magnitudes ``u`` as in Condat 2016
+    [2]_), computed for all active rows at once (no Python loop over rows).
 
     Parameters
     ----------
@@ -162,6 +163,7 @@ def project_rows_l1(V: np.ndarray, radius: float) -> np.ndarray:
     References
     ----------
     .. [1] J. Duchi et al., ICML 2008. doi:10.1145/1390156.1390191
+    .. [2] L. Condat, Math. Program. 158, 2016. doi:10.1007/s10107-015-0946-6
 
     Examples
     --------
@@ -178,14 +180,13 @@ def project_rows_l1(V: np.ndarray, radius: float) -> np.ndarray:
         return np.clip(V, -radius, radius)
     every = bool(active.all())
     A = absV if every else absV[active]  # only active rows are sorted
-    U = np.sort(A, axis=1)[:, ::-1]
-    excess = np.cumsum(U, axis=1)
-    excess -= radius
-    # Duchi et al.: rho = max{j : U_j - excess_j / j > 0}; the test holds on a prefix of j.
-    holds = U * np.arange(1.0, n + 1) > excess
-    holds[:, 0] = True  # exact for j = 1 (radius >= 0), but lost to rounding if radius << U_1
-    rho = n - np.argmax(holds[:, ::-1], axis=1)
-    theta = excess[np.arange(A.shape[0]), rho - 1] / rho
+    # theta = max_j (u_1 + ... + u_j - radius) / j over the sorted |v| (u_1 >= u_2 >= ...): every
+    # candidate is <= theta because sum_{i<=j} (u_i - theta) <= ‖max(|v| - theta, 0)‖_1 = radius,
+    # with equality at j = rho of Duchi et al. (the max form is the one Condat uses).
+    cand = np.cumsum(np.sort(A, axis=1)[:, ::-1], axis=1)
+    cand -= radius
+    cand /= np.arange(1.0, n + 1)
+    theta = cand.max(axis=1)
     A -= theta[:, None]  # soft threshold in place: sign(v) * max(|v| - theta, 0)
     np.maximum(A, 0.0, out=A)
     if every:
