@@ -51,7 +51,7 @@ from robust_oco_cert.systems import DiscreteSystem  # noqa: E402
 DIFF_RTOL = 1e-9
 RANDOM_SHAPES = [(1, 1), (1, 10), (4, 1), (2, 15), (5, 50), (20, 500)]
 N_RANDOM = 200  # random matrices per shape
-N_CVXPY = 20  # of which this many are also projected by cvxpy (it is ~1000x slower)
+N_CVXPY = 20  # points per population also projected by cvxpy, evenly spaced (it is ~1000x slower)
 
 
 @dataclass
@@ -60,7 +60,7 @@ class Population:
 
     label: str
     shape: tuple[int, int]
-    dist: dict[str, np.ndarray]  # method -> ‖Π(V) − V‖_F per point (cvxpy: first N_CVXPY)
+    dist: dict[str, np.ndarray]  # method -> ‖Π(V) − V‖_F per point (cvxpy: N_CVXPY points)
     active: np.ndarray  # ‖V‖ > β
     radial_differs: np.ndarray
     cvxpy_dev: float  # max over points of max|exact − cvxpy| / max|V|
@@ -70,11 +70,11 @@ class Population:
         n_act = int(self.active.sum())
         ratio = self.dist["radial"][self.active] / self.dist["exact"][self.active]
         differs = int(self.radial_differs[self.active].sum())
-        med, worst = (np.median(ratio), ratio.max()) if n_act else (np.nan, np.nan)
+        med, worst = (f"{np.median(ratio):.3f}", f"{ratio.max():.3f}") if n_act else ("—", "—")
         t = self.seconds
         return (
             f"| {self.label} | {self.shape} | {len(self.active)} | {n_act} | {differs} "
-            f"({100 * differs / max(n_act, 1):.0f}%) | {med:.3f} | {worst:.3f} | "
+            f"({100 * differs / max(n_act, 1):.0f}%) | {med} | {worst} | "
             f"{self.cvxpy_dev:.1e} | {t['exact'] * 1e6:.1f} | {t['radial'] * 1e6:.1f} | "
             f"{t['cvxpy'] * 1e3:.2f} |"
         )
@@ -94,16 +94,17 @@ def timed(fn: Callable[[], np.ndarray]) -> tuple[np.ndarray, float]:
 
 
 def project_all(label: str, points: list[tuple[np.ndarray, float]]) -> Population:
-    """Project every ``(V, beta)`` by every method; cvxpy only on the first ``N_CVXPY``."""
+    """Project every ``(V, beta)`` by every method; cvxpy on ``N_CVXPY`` evenly spaced points."""
     shape = points[0][0].shape
     dist: dict[str, list[float]] = {m: [] for m in PROJECTION_METHODS}
     times: dict[str, list[float]] = {m: [] for m in PROJECTION_METHODS}
     active, differs, cvx_dev = [], [], 0.0
+    stride = max(1, len(points) // N_CVXPY)
     project_linf_ball(*points[0], method="cvxpy")  # canonicalise once, time warm solves only
     for k, (V, beta) in enumerate(points):
         out = {}
         for method in PROJECTION_METHODS:
-            if method == "cvxpy" and k >= N_CVXPY:
+            if method == "cvxpy" and k % stride:
                 continue
             out[method], dt = timed(
                 lambda V=V, beta=beta, m=method: project_linf_ball(V, beta, method=m)
