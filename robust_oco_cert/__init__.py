@@ -35,6 +35,7 @@ from .projections import (
     project_linf_ball,
     project_rows_l1,
 )
+from .reproduce import Reproduction, evaluate_realization, reproduce
 from .simulate import (
     BetaSweep,
     Trajectory,
@@ -85,4 +86,7 @@ __all__ = [
     "simulate",
     "sinusoid_disturbance",
     "step_disturbance",
+    "Reproduction",
+    "evaluate_realization",
+    "reproduce",
 ]

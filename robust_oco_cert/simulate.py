@@ -321,6 +321,11 @@ class Trajectory:
         """``max_t ‖x_t‖_∞`` over the samples before divergence."""
         return float(np.nanmax(np.abs(self.states))) if np.any(np.isfinite(self.states)) else 0.0
 
+    @property
+    def peak_input(self) -> float:
+        """``max_t ‖u_t‖_∞`` over the samples before divergence."""
+        return float(np.nanmax(np.abs(self.inputs))) if np.any(np.isfinite(self.inputs)) else 0.0
+
     def __repr__(self) -> str:
         status = f"diverged at t={self.diverged_at}" if self.diverged else "bounded"
         return (
@@ -340,6 +345,7 @@ class Trajectory:
             "divergence_threshold": self.divergence_threshold,
             "projection_steps": self.projection_steps,
             "peak_state": self.peak_state,
+            "peak_input": self.peak_input,
             "engine": self.engine,
         }
         if signals:
@@ -374,6 +380,8 @@ class BetaSweep:
         First diverged index, ``-1`` where the run stayed bounded.
     peak_state : ndarray, shape (n_plants, n_beta)
         ``max_t ‖x_t‖_∞`` before divergence.
+    peak_input : ndarray, shape (n_plants, n_beta)
+        ``max_t ‖u_t‖_∞`` before divergence.
     max_gain_norm : ndarray, shape (n_plants, n_beta)
         ``max_t ‖M_t‖_{∞→∞}`` before divergence.
     projection_steps : ndarray of int, shape (n_plants, n_beta)
@@ -390,6 +398,7 @@ class BetaSweep:
     diverged: np.ndarray
     diverged_at: np.ndarray
     peak_state: np.ndarray
+    peak_input: np.ndarray
     max_gain_norm: np.ndarray
     projection_steps: np.ndarray
     cost: np.ndarray
@@ -434,6 +443,7 @@ class BetaSweep:
             "diverged": self.diverged.tolist(),
             "diverged_at": self.diverged_at.tolist(),
             "peak_state": clean(self.peak_state),
+            "peak_input": clean(self.peak_input),
             "max_gain_norm": clean(self.max_gain_norm),
             "projection_steps": self.projection_steps.tolist(),
             "divergence_threshold": self.divergence_threshold.tolist(),
@@ -930,20 +940,22 @@ def beta_sweep(
     N = raw["N"]
     k = raw["diverged_at"]
     cost = raw["cost"].copy()
-    X, Ms = raw["x"], raw["M"]
-    peak = np.empty(nb)
+    X, U, Ms = raw["x"], raw["u"], raw["M"]
+    peak, peak_u = np.empty(nb), np.empty(nb)
     gmax = np.empty(nb)
     for i in range(nb):
         stop = N if k[i] < 0 else k[i]
         cost[i, stop:] = np.nan
         peak[i] = float(np.abs(X[i, :stop]).max()) if stop else 0.0
+        peak_u[i] = float(np.abs(U[i, :stop]).max()) if stop else 0.0
         gmax[i] = float(np.abs(Ms[i, :stop]).sum(axis=2).max()) if stop else 0.0
     avg = np.where(k < 0, np.nansum(cost, axis=1) / (N - 1), np.inf)
     shape = (nP, nB)
     return BetaSweep(
         betas=_ro(b.copy()), plants=names, average_cost=_ro(avg.reshape(shape)),
         diverged=_ro((k >= 0).reshape(shape)), diverged_at=_ro(k.reshape(shape).copy()),
-        peak_state=_ro(peak.reshape(shape)), max_gain_norm=_ro(gmax.reshape(shape)),
+        peak_state=_ro(peak.reshape(shape)), peak_input=_ro(peak_u.reshape(shape)),
+        max_gain_norm=_ro(gmax.reshape(shape)),
         projection_steps=_ro(raw["active"].reshape(shape).copy()),
         cost=_ro(cost.reshape(shape + (N,))), divergence_threshold=_ro(np.full(shape, thr)),
     )
