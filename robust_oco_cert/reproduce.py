@@ -305,7 +305,7 @@ def _state_feedback_reference(
                                   require_stable=False).block("x", "d")
     A, B, C = loop.A, loop.B, loop.C
     z = np.zeros(A.shape[0])
-    xs = []
+    xs: list[float] = []
     K = float(ex.K[0, 0])
     for t in range(d.size):
         x = float((C @ z)[0])
@@ -472,7 +472,9 @@ def _claim3(
 
 
 def _claim4(ex: LaiSeilerExample, sweep: BetaSweep, d: np.ndarray) -> Claim:
-    parts, ok, vals = [], True, {}
+    parts: list[str] = []
+    ok = True
+    vals: dict[str, dict[str, Any]] = {}
     for i, (plant, D) in enumerate((("perfect", None), ("imperfect", ex.Delta))):
         thr = float(sweep.divergence_threshold[i, 0])
         x_ref, k_ref = _state_feedback_reference(ex, D, d, thr)

@@ -780,7 +780,9 @@ def _run_batch(
 
 def _finish(raw: dict[str, Any], b: int) -> dict[str, Any]:
     """Extract run ``b`` from engine output, NaN-filling after divergence."""
-    out = {k: np.array(raw[k][b], dtype=float) for k in ("x", "u", "w", "M", "cost")}
+    out: dict[str, Any] = {
+        k: np.array(raw[k][b], dtype=float) for k in ("x", "u", "w", "M", "cost")
+    }
     N = raw["N"]
     k = int(raw["diverged_at"][b])
     for key, arr in out.items():
