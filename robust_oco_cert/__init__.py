@@ -28,6 +28,7 @@ from .lft import (
     build_lft,
     closed_loop_with_delta,
 )
+from .norms import NormBound, linf_induced_norm
 from .oco import OCOController
 from .projections import (
     PROJECTION_METHODS,
@@ -61,6 +62,8 @@ __all__ = [
     "RobustOCOError",
     "SolverError",
     "UnstableSystemError",
+    "NormBound",
+    "linf_induced_norm",
     "DiscreteSystem",
     "as_system",
     "impulse_response",

@@ -51,7 +51,7 @@ def as_matrix(
     elif arr.ndim != 2:
         raise DimensionError(f"{name} must be a matrix (2-D); found shape {arr.shape}")
     if shape is not None:
-        for axis, (want, got) in enumerate(zip(shape, arr.shape)):
+        for axis, (want, got) in enumerate(zip(shape, arr.shape, strict=True)):
             if want is not None and want != got:
                 what = "rows" if axis == 0 else "columns"
                 raise DimensionError(

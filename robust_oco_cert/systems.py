@@ -146,7 +146,9 @@ def _reshape_block(value: Any, name: str, rows: int, cols: int) -> np.ndarray:
     if arr.ndim < 2 and arr.size == rows * cols:
         arr = arr.reshape(rows, cols)
     if arr.shape != (rows, cols):
-        raise DimensionError(f"{name} has the wrong shape; expected {(rows, cols)} instead of {arr.shape}")
+        raise DimensionError(
+            f"{name} has the wrong shape; expected {(rows, cols)} instead of {arr.shape}"
+        )
     return arr
 
 
@@ -192,9 +194,11 @@ def as_system(obj: Any, name: str = "system", *, dt: float | bool | None = None)
         num, den = (as_finite_array(v, f"{name} transfer-function coefficients") for v in obj)
         if np.ndim(num) > 1:
             raise DimensionError(f"{name}: (num, den) must describe a SISO transfer function")
-        if len(np.trim_zeros(np.atleast_1d(num), "f")) > len(np.trim_zeros(np.atleast_1d(den), "f")):
+        num_deg = len(np.trim_zeros(np.atleast_1d(num), "f"))
+        if num_deg > len(np.trim_zeros(np.atleast_1d(den), "f")):
             raise InputError(f"{name}: transfer function is improper (deg num > deg den)")
-        return DiscreteSystem(*tf2ss(num, den), dt=tdt)
+        A, B, C, D = tf2ss(num, den)
+        return DiscreteSystem(A, B, C, D, tdt)
     if isinstance(obj, int | float | list | np.ndarray | np.number) and not isinstance(obj, bool):
         D = as_matrix(obj, name)
         return DiscreteSystem(np.zeros((0, 0)), np.zeros((0, D.shape[1])),
