@@ -6,6 +6,19 @@ Rejection" (arXiv:2405.07037).
 
 from __future__ import annotations
 
+from .certify import (
+    BetaResult,
+    Certificate,
+    KnownDeltaResult,
+    MarginReport,
+    certify,
+    certify_margin,
+    fir_induced_norm,
+    fir_worst_case_input,
+    known_delta_beta,
+    max_beta,
+    small_gain,
+)
 from .examples import lai_seiler
 from .exceptions import (
     CertificateFormatError,
@@ -52,6 +65,17 @@ __version__ = "0.1.0"
 
 __all__ = [
     "__version__",
+    "BetaResult",
+    "Certificate",
+    "KnownDeltaResult",
+    "MarginReport",
+    "certify",
+    "certify_margin",
+    "fir_induced_norm",
+    "fir_worst_case_input",
+    "known_delta_beta",
+    "max_beta",
+    "small_gain",
     "CertificateFormatError",
     "ContinuousTimeError",
     "DimensionError",

@@ -1,22 +1,225 @@
-"""Command-line interface ``robust-oco-cert`` (a thin layer over the public functions)."""
+"""Command-line interface ``robust-oco-cert`` (a thin layer over the public functions).
+
+Commands
+--------
+``certify --example lai-seiler [--realization R]`` or ``certify --system FILE``
+    Certify the largest beta; prints the report (``--json`` for JSON), ``--out`` saves the
+    certificate.
+``verify CERT.json``
+    Re-check a saved certificate without any solver (bounds on ``N`` recomputed from ``P11``).
+``reproduce --out DIR``
+    Reproduce the paper's Section V (figures, summary.json, claims table).
+
+System files (``--system``): ``.json`` or ``.npz`` with keys ``A``, ``B``, ``K`` (arrays) and
+either ``delta`` (a number) or the uncertainty as ``Delta_A``, ``Delta_B``, ``Delta_C``,
+``Delta_D``; optional ``method``. ``.npz`` files are read with ``allow_pickle=False``.
+
+Exit codes: 0 certified (or verified, or done), 1 not certified (or verification failed),
+2 bad input or error (one readable line on stderr, no traceback).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from . import __version__
+from .exceptions import CertificateFormatError, RobustOCOError
 
-__all__ = ["main"]
+__all__ = ["main", "load_system_file"]
+
+EXIT_OK, EXIT_NOT_CERTIFIED, EXIT_ERROR = 0, 1, 2
+_SYSTEM_KEYS = {"A", "B", "K", "delta", "Delta_A", "Delta_B", "Delta_C", "Delta_D", "method"}
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> Any:  # argparse exits 2 with usage: keep that, one line
+        self.exit(EXIT_ERROR, f"robust-oco-cert: error: {message}\n")
+
+
+def load_system_file(path: str | Path) -> dict[str, Any]:
+    """Read a ``--system`` file (format in the module docstring) into keyword arguments."""
+    path = Path(path)
+    if not path.is_file():
+        raise CertificateFormatError(f"system file {str(path)!r} does not exist")
+    if path.suffix == ".npz":
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                raw: dict[str, Any] = {k: data[k] for k in data.files}
+        except (ValueError, OSError) as exc:
+            raise CertificateFormatError(f"cannot read {path.name} as .npz: {exc}") from exc
+    elif path.suffix == ".json":
+        try:
+            raw = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise CertificateFormatError(f"{path.name} is not valid JSON: {exc}") from exc
+        if not isinstance(raw, dict):
+            raise CertificateFormatError(f"{path.name} must hold a JSON object")
+    else:
+        raise CertificateFormatError(f"system file must be .json or .npz; found {path.name!r}")
+    unknown = set(raw) - _SYSTEM_KEYS
+    if unknown:
+        raise CertificateFormatError(f"unknown keys in {path.name}: {sorted(unknown)}")
+    missing = {"A", "B", "K"} - set(raw)
+    if missing:
+        raise CertificateFormatError(f"{path.name} lacks required keys {sorted(missing)}")
+    out: dict[str, Any] = {}
+    for key in ("A", "B", "K"):
+        out[key] = _numeric(raw[key], key, path.name)
+    dkeys = [k for k in ("Delta_A", "Delta_B", "Delta_C", "Delta_D") if k in raw]
+    if dkeys and len(dkeys) != 4:
+        raise CertificateFormatError(f"{path.name}: give all of Delta_A, Delta_B, Delta_C, Delta_D")
+    if dkeys:
+        out["Delta"] = tuple(_numeric(raw[k], k, path.name) for k in
+                             ("Delta_A", "Delta_B", "Delta_C", "Delta_D"))
+    if "delta" in raw:
+        out["delta"] = float(_numeric(raw["delta"], "delta", path.name))
+    if "delta" not in out and "Delta" not in out:
+        raise CertificateFormatError(f"{path.name} must give delta or Delta_A..Delta_D")
+    if "method" in raw:
+        out["method"] = str(np.asarray(raw["method"]).item())
+    return out
+
+
+def _numeric(value: Any, key: str, name: str) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "iuf":
+        raise CertificateFormatError(
+            f"{name}: {key} must be a numeric array; found dtype {arr.dtype}"
+        )
+    return arr.astype(float)
+
+
+def _cmd_certify(args: argparse.Namespace) -> int:
+    from .certify import certify_margin
+    from .examples import lai_seiler
+
+    if args.example:
+        ex = lai_seiler(args.realization)
+        kwargs: dict[str, Any] = {"A": ex.A, "B": ex.B, "K": ex.K, "Delta": ex.Delta}
+        title = f"Lai & Seiler Section V example, realization {args.realization!r}"
+    else:
+        kwargs = load_system_file(args.system)
+        title = f"system file {args.system}"
+    if args.delta is not None:
+        kwargs["delta"] = args.delta
+    if args.method:
+        kwargs["method"] = args.method
+    A, B, K = kwargs.pop("A"), kwargs.pop("B"), kwargs.pop("K")
+    report = certify_margin(A, B, K, rtol=args.rtol, **kwargs)
+    if args.out and report.certificate is not None:
+        Path(args.out).write_text(report.certificate.to_json(indent=1))
+    if args.json:
+        print(json.dumps(report.to_dict(), indent=1, default=_json_default))
+    else:
+        print(title)
+        print(report)
+        if args.out and report.certificate is not None:
+            print(f"certificate written to {args.out} "
+                  f"(check it: robust-oco-cert verify {args.out})")
+    return EXIT_OK if report.certified else EXIT_NOT_CERTIFIED
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, float) and math.isinf(x):
+        return "inf"
+    raise TypeError(type(x).__name__)
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from .certify import Certificate
+
+    path = Path(args.certificate)
+    if not path.is_file():
+        raise CertificateFormatError(f"certificate file {str(path)!r} does not exist")
+    cert = Certificate.from_json(path.read_text())
+    result = cert.verify()
+    if result:
+        print(f"verified: {cert!r}; ||P~11|| <= {result.scaled_norm_upper:.12g} < 1")
+        return EXIT_OK
+    print(f"NOT verified: {result.reason}")
+    return EXIT_NOT_CERTIFIED
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .certify import certify_margin
+    from .examples import REALIZATIONS, lai_seiler
+    from .exceptions import UnstableSystemError
+    from .reproduce import reproduce
+
+    names = REALIZATIONS if args.realization == "all" else (args.realization,)
+    certified: dict[str, float] = {}
+    known: dict[str, float] = {}
+    for name in names:
+        ex = lai_seiler(name)
+        try:
+            rep = certify_margin(ex.A, ex.B, ex.K, Delta=ex.Delta)
+        except UnstableSystemError:  # the baseline does not stabilise the true plant
+            rep = certify_margin(ex.A, ex.B, ex.K, delta=_delta_bound(ex.Delta))
+        if rep.certified:
+            certified[name] = rep.beta
+        if rep.known_delta is not None:
+            known[name] = rep.known_delta.beta
+    result = reproduce(args.out, realization=args.realization, certified_beta=certified,
+                       known_delta_beta=known, progress=not args.quiet)
+    print(result.claims_table)
+    print(f"wrote the Section V reproduction to {args.out}")
+    return EXIT_OK
+
+
+def _delta_bound(Delta: Any) -> float:
+    from .norms import linf_induced_norm
+
+    return linf_induced_norm(Delta).upper
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    from .dscales import DSCALE_METHODS
+    from .examples import DEFAULT_REALIZATION, REALIZATIONS
+
+    parser = _Parser(prog="robust-oco-cert",
+                     description="Certified robustness margins for OCO controllers.")
+    parser.add_argument("--version", action="version", version=f"robust-oco-cert {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    c = sub.add_parser("certify", help="certify the largest beta")
+    src = c.add_mutually_exclusive_group(required=True)
+    src.add_argument("--example", choices=["lai-seiler"], help="the paper's Section V example")
+    src.add_argument("--system", metavar="FILE", help=".json/.npz with A, B, K, delta or Delta")
+    c.add_argument("--realization", choices=REALIZATIONS, default=DEFAULT_REALIZATION)
+    c.add_argument("--delta", type=float, help="override the uncertainty bound")
+    c.add_argument("--method", choices=DSCALE_METHODS)
+    c.add_argument("--rtol", type=float, default=1e-9, help="relative gap of the norm bounds")
+    c.add_argument("--json", action="store_true", help="print the report as JSON")
+    c.add_argument("--out", metavar="CERT.json", help="save the certificate")
+    c.set_defaults(func=_cmd_certify)
+
+    v = sub.add_parser("verify", help="re-check a saved certificate without any solver")
+    v.add_argument("certificate", metavar="CERT.json")
+    v.set_defaults(func=_cmd_verify)
+
+    r = sub.add_parser("reproduce", help="reproduce the paper's Section V")
+    r.add_argument("--out", required=True, metavar="DIR")
+    r.add_argument("--realization", default="all", choices=("all", *REALIZATIONS))
+    r.add_argument("--quiet", action="store_true")
+    r.set_defaults(func=_cmd_reproduce)
+    return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit code."""
-    parser = argparse.ArgumentParser(prog="robust-oco-cert", description=__doc__)
-    parser.add_argument("--version", action="version", version=f"robust-oco-cert {__version__}")
-    parser.parse_args(argv)
-    print(f"robust-oco-cert {__version__}")
-    return 0
+    args = _build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (RobustOCOError, ValueError, OSError) as exc:
+        print(f"robust-oco-cert: error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
 
 
 if __name__ == "__main__":

@@ -1,0 +1,748 @@
+"""Small-gain certificates for OCO controllers (Theorems 1-3) and the largest certified beta.
+
+The chain of reasoning, each link checkable:
+
+1. ``N`` -- entrywise l1 norms of the impulse response of ``P11`` -- is bracketed rigorously by
+   :func:`~robust_oco_cert.norms.linf_induced_norm` (no solver involved).
+2. Theorem 2 (eq. P11til) with block-scalar D-scales reduces to the row sums of a scaled ``N``
+   (:mod:`~robust_oco_cert.dscales`); the certificate stores the scale and is re-checked from
+   the stored numbers by :meth:`Certificate.verify`, with a rounding margin, without any solver.
+3. Theorem 3: ``||M_LTV||_{inf->inf} = sup_t ||M_t||_{inf->inf}``, so the certified ``beta``
+   is the bound to impose on every stacked gain ``M_t`` (eq. constraint-set).
+
+``beta`` computed from the *upper* bounds of ``N`` is certified; ``beta`` computed from the
+*lower* bounds is the top of the bracket: no certificate of this form (same ``delta``, same
+D-scale structure) can exceed it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ._validation import as_finite_array, check_nonnegative, check_options, check_positive
+from .dscales import (
+    DEFAULT_STRICTNESS,
+    DSCALE_METHODS,
+    BlockSums,
+    best_scale,
+    block_sums,
+    largest_beta,
+    scaled_row_sums,
+)
+from .exceptions import CertificateFormatError, DimensionError, InputError
+from .lft import Estimator, Interconnection, build_lft, closed_loop_with_delta
+from .norms import NormBound, _gamma, linf_induced_norm
+from .projections import induced_inf_norm
+from .systems import DiscreteSystem, as_system
+
+__all__ = [
+    "Certificate",
+    "BetaResult",
+    "KnownDeltaResult",
+    "MarginReport",
+    "Verification",
+    "small_gain",
+    "certify",
+    "max_beta",
+    "known_delta_beta",
+    "fir_induced_norm",
+    "fir_worst_case_input",
+    "certify_margin",
+    "CERTIFIED",
+    "NOT_CERTIFIED",
+]
+
+CERTIFIED = "certified"
+NOT_CERTIFIED = "not certified"
+_FORMAT = "robust_oco_cert/certificate/v1"
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Outcome of :meth:`Certificate.verify` (truthy when the claim holds)."""
+
+    ok: bool
+    scaled_norm_upper: float
+    reason: str
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+@dataclass(frozen=True, eq=False)
+class Certificate:
+    """A checkable small-gain certificate (Theorem 1 or 2).
+
+    It claims: for every ``Delta`` with ``||Delta||_{inf->inf} <= delta`` and every learned
+    gain sequence with ``sup_t ||M_t||_{inf->inf} <= beta``, the loop has finite l-inf gain.
+
+    Attributes
+    ----------
+    status : {"certified", "not certified"}
+    reason : str
+        Why it is not certified (empty when certified).
+    theorem : {"theorem1", "theorem2"}
+    delta, beta : float
+    d_scales : tuple of float
+        ``(d1, d2)`` with ``d2 = 1`` (only the ratio matters).
+    scaled_norm_upper : float
+        Certified upper bound on ``||P~11||_{inf->inf}`` (eq. P11til), rounding included.
+    N_upper : ndarray
+        Certified entrywise upper bounds on ``N`` that the claim rests on.
+    nu : int
+        Size of the ``q`` and ``u_oco`` channels (rows ``p``); ``N`` has ``nu + nx`` rows.
+    P11 : DiscreteSystem or None
+        The system ``N`` was bounded for, so :meth:`verify` can recompute the bounds.
+    """
+
+    status: str
+    reason: str
+    theorem: str
+    delta: float
+    beta: float
+    d_scales: tuple[float, float]
+    scaled_norm_upper: float
+    N_upper: np.ndarray
+    nu: int
+    strictness: float = DEFAULT_STRICTNESS
+    P11: DiscreteSystem | None = None
+    norm_rtol: float = 1e-9
+    method: str = "perron"
+
+    @property
+    def certified(self) -> bool:
+        """Whether the status is ``"certified"``."""
+        return self.status == CERTIFIED
+
+    @property
+    def margin(self) -> float:
+        """``1 - scaled_norm_upper``: how far the certified bound stays below 1."""
+        return 1.0 - self.scaled_norm_upper
+
+    def verify(self, *, recompute_norms: bool = True) -> Verification:
+        """Recheck the claim from the stored data, without any solver.
+
+        The scaled row sums are recomputed from ``N_upper``, ``delta``, ``beta`` and the
+        D-scales and rounded up by ``gamma_n``; the claim holds if they stay ``< 1``. With
+        ``recompute_norms`` (and ``P11`` stored) the bounds on ``N`` are recomputed from ``P11``
+        as well and the check is repeated with them, so a tampered ``N_upper`` is caught.
+        """
+        if not self.certified:
+            return Verification(False, self.scaled_norm_upper, "certificate claims nothing")
+        gamma = _certified_scaled_norm(self.N_upper, self.nu, self.delta, self.beta,
+                                       self.d_scales, self.theorem)
+        if not gamma < 1.0:
+            return Verification(False, gamma, f"stored data give ||P~11|| <= {gamma:.12g}, not < 1")
+        if recompute_norms and self.P11 is not None:
+            nb = linf_induced_norm(self.P11, rtol=self.norm_rtol)
+            fresh = _certified_scaled_norm(nb.entrywise_upper, self.nu, self.delta, self.beta,
+                                           self.d_scales, self.theorem)
+            if not fresh < 1.0:
+                return Verification(
+                    False, fresh, f"recomputed bounds on N give ||P~11|| <= {fresh:.12g}, not < 1"
+                )
+            gamma = max(gamma, fresh)
+        return Verification(True, gamma, "")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-Python representation (JSON-ready)."""
+        out: dict[str, Any] = {
+            "format": _FORMAT,
+            "status": self.status,
+            "reason": self.reason,
+            "theorem": self.theorem,
+            "delta": self.delta,
+            "beta": _enc(self.beta),
+            "d_scales": list(self.d_scales),
+            "scaled_norm_upper": self.scaled_norm_upper,
+            "margin": self.margin,
+            "N_upper": self.N_upper.tolist(),
+            "nu": self.nu,
+            "strictness": self.strictness,
+            "norm_rtol": self.norm_rtol,
+            "method": self.method,
+            "P11": None,
+        }
+        if self.P11 is not None:
+            out["P11"] = {k: getattr(self.P11, k).tolist() for k in "ABCD"}
+        return out
+
+    def to_json(self, **kwargs: Any) -> str:
+        """JSON text with a SHA-256 digest of the content (checked by :meth:`from_json`)."""
+        body = self.to_dict()
+        body["sha256"] = _digest(body)
+        return json.dumps(body, **kwargs)
+
+    @classmethod
+    def from_json(cls, text: str) -> Certificate:
+        """Parse :meth:`to_json` output; malformed or altered content raises."""
+        try:
+            body = json.loads(text)
+        except (json.JSONDecodeError, TypeError) as exc:
+            raise CertificateFormatError(f"certificate is not valid JSON: {exc}") from exc
+        if not isinstance(body, dict) or body.get("format") != _FORMAT:
+            raise CertificateFormatError(f"not a certificate: expected format {_FORMAT!r}")
+        digest = body.pop("sha256", None)
+        if digest != _digest(body):
+            raise CertificateFormatError(
+                "certificate content does not match its sha256 digest (altered or corrupted)"
+            )
+        try:
+            P = body["P11"]
+            P11 = None if P is None else DiscreteSystem(P["A"], P["B"], P["C"], P["D"])
+            N = as_finite_array(body["N_upper"], "N_upper", ndim=2)
+            return cls(
+                status=_choice(body["status"], "status", (CERTIFIED, NOT_CERTIFIED)),
+                reason=str(body["reason"]),
+                theorem=_choice(body["theorem"], "theorem", ("theorem1", "theorem2")),
+                delta=check_nonnegative(body["delta"], "delta"),
+                beta=check_nonnegative(_dec(body["beta"]), "beta", allow_inf=True),
+                d_scales=(check_positive(body["d_scales"][0], "d1", allow_inf=False),
+                          check_positive(body["d_scales"][1], "d2", allow_inf=False)),
+                scaled_norm_upper=float(body["scaled_norm_upper"]),
+                N_upper=N,
+                nu=int(body["nu"]),
+                strictness=float(body["strictness"]),
+                P11=P11,
+                norm_rtol=float(body["norm_rtol"]),
+                method=str(body["method"]),
+            )
+        except (KeyError, TypeError, IndexError, ValueError) as exc:
+            raise CertificateFormatError(f"malformed certificate: {exc!r}") from exc
+
+    def __repr__(self) -> str:
+        return (
+            f"Certificate({self.status}, {self.theorem}, delta={self.delta:.6g}, "
+            f"beta={self.beta:.6g}, ||P~11|| <= {self.scaled_norm_upper:.9g}, "
+            f"d2/d1={self.d_scales[1] / self.d_scales[0]:.6g})"
+        )
+
+
+def _choice(value: Any, name: str, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise CertificateFormatError(f"{name} must be one of {allowed}; found {value!r}")
+    return str(value)
+
+
+def _enc(x: float) -> float | str:
+    return "inf" if x == math.inf else x
+
+
+def _dec(x: Any) -> float:
+    return math.inf if x == "inf" else float(x)
+
+
+def _digest(body: dict[str, Any]) -> str:
+    canon = json.dumps(body, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canon.encode()).hexdigest()
+
+
+def _certified_scaled_norm(
+    N: np.ndarray, nu: int, delta: float, beta: float, d: tuple[float, float], theorem: str
+) -> float:
+    """Upper bound (rounding included) on the scaled norm from entrywise bounds ``N``."""
+    N = np.asarray(N, dtype=float)
+    if theorem == "theorem1":
+        if beta == math.inf:
+            return math.inf
+        val = float(N.sum(axis=1).max()) * max(delta, beta)
+    else:
+        bs = block_sums(N, nu)
+        if beta == math.inf and (np.any(bs.b1 > 0) or np.any(bs.b2 > 0)):
+            return math.inf
+        val = float(np.max(scaled_row_sums(bs, delta, beta, d[0] / d[1])))
+    return val * (1.0 + _gamma(N.shape[1] + 6))
+
+
+# --------------------------------------------------------------------------------------------
+# inputs
+
+
+def _as_lft(lft: Any) -> Interconnection:
+    if not isinstance(lft, Interconnection):
+        raise InputError(
+            f"lft must be an Interconnection from build_lft(A, B, K); found {type(lft).__name__}"
+        )
+    return lft
+
+
+def _norms_of(lft: Interconnection, rtol: float, norm_bound: NormBound | None) -> NormBound:
+    if norm_bound is not None:
+        if norm_bound.entrywise_upper.shape != (lft.nu + lft.nx, 2 * lft.nu):
+            raise DimensionError(
+                f"norm_bound has shape {norm_bound.entrywise_upper.shape}; expected "
+                f"{(lft.nu + lft.nx, 2 * lft.nu)} (the bounds of lft.P11)"
+            )
+        return norm_bound
+    return linf_induced_norm(lft.P11, rtol=rtol)
+
+
+# --------------------------------------------------------------------------------------------
+# Theorems 1 and 2 at fixed (delta, beta)
+
+
+def small_gain(
+    lft: Interconnection,
+    delta: float,
+    beta: float,
+    *,
+    rtol: float = 1e-9,
+    norm_bound: NormBound | None = None,
+) -> Certificate:
+    """Theorem 1: certified iff ``||P11||_{inf->inf} * max(delta, beta) < 1``.
+
+    ``||Gamma||_{inf->inf} = max(delta, beta)`` for the block-diagonal ``Gamma``.
+
+    Examples
+    --------
+    >>> from robust_oco_cert import lai_seiler
+    >>> small_gain(lai_seiler().lft(), delta=0.1, beta=0.5).certified
+    True
+    """
+    lft = _as_lft(lft)
+    delta = check_nonnegative(delta, "delta")
+    beta = check_nonnegative(beta, "beta", allow_inf=True)
+    nb = _norms_of(lft, rtol, norm_bound)
+    gamma = _certified_scaled_norm(nb.entrywise_upper, lft.nu, delta, beta, (1.0, 1.0),
+                                   "theorem1")
+    ok = gamma < 1.0
+    reason = "" if ok else f"||P11|| max(delta, beta) <= {gamma:.6g} is not < 1"
+    return Certificate(CERTIFIED if ok else NOT_CERTIFIED, reason, "theorem1", delta, beta,
+                       (1.0, 1.0), gamma, np.array(nb.entrywise_upper), lft.nu,
+                       P11=lft.P11, norm_rtol=nb.rtol, method="theorem1")
+
+
+def certify(
+    lft: Interconnection,
+    delta: float,
+    beta: float,
+    *,
+    method: str = "perron",
+    rtol: float = 1e-9,
+    solver: str | None = None,
+    norm_bound: NormBound | None = None,
+) -> Certificate:
+    """Theorem 2 (scaled small gain, eq. P11til) at fixed ``delta`` and ``beta``.
+
+    Finds the best block-scalar D-scales by ``method`` (see :mod:`~robust_oco_cert.dscales`)
+    and returns a :class:`Certificate` whose claim is re-checked by :meth:`Certificate.verify`
+    before it is returned.
+
+    Examples
+    --------
+    >>> from robust_oco_cert import lai_seiler
+    >>> ex = lai_seiler()
+    >>> cert = certify(ex.lft(), delta=7.33, beta=0.05)
+    >>> cert.certified, bool(cert.verify())
+    (True, True)
+    """
+    lft = _as_lft(lft)
+    delta = check_nonnegative(delta, "delta")
+    beta = check_nonnegative(beta, "beta", allow_inf=True)
+    check_options(method, "method", DSCALE_METHODS)
+    nb = _norms_of(lft, rtol, norm_bound)
+    bs = block_sums(nb.entrywise_upper, lft.nu)
+    if beta == math.inf:
+        s = 1.0
+    else:
+        s, _ = best_scale(bs, delta, beta, method=method, solver=solver)
+    return _certificate_at(lft, nb, bs, delta, beta, s, method)
+
+
+def _certificate_at(
+    lft: Interconnection, nb: NormBound, bs: BlockSums, delta: float, beta: float, s: float,
+    method: str,
+) -> Certificate:
+    d = (float(s), 1.0)
+    gamma = _certified_scaled_norm(nb.entrywise_upper, lft.nu, delta, beta, d, "theorem2")
+    ok = gamma < 1.0
+    reason = ""
+    if not ok:
+        rows = scaled_row_sums(bs, delta, beta, s) if math.isfinite(gamma) else None
+        where = "" if rows is None else f" (largest row: {_row_name(int(np.argmax(rows)), lft.nu)})"
+        reason = f"best D-scales give ||P~11|| <= {gamma:.9g}, not < 1{where}"
+    cert = Certificate(CERTIFIED if ok else NOT_CERTIFIED, reason, "theorem2", delta, beta, d,
+                       gamma, np.array(nb.entrywise_upper), lft.nu, P11=lft.P11,
+                       norm_rtol=nb.rtol, method=method)
+    if ok and not cert.verify(recompute_norms=False):
+        raise AssertionError("internal error: a certificate failed its own verification")
+    return cert
+
+
+def _row_name(i: int, nu: int) -> str:
+    return f"p[{i}]" if i < nu else f"w_hat[{i - nu}]"
+
+
+# --------------------------------------------------------------------------------------------
+# largest beta
+
+
+@dataclass(frozen=True, eq=False)
+class BetaResult:
+    """Largest ``beta`` that Theorem 2 certifies, with its bracket.
+
+    Attributes
+    ----------
+    beta : float
+        Certified (from the upper bounds of ``N``); ``nan`` when nothing is certifiable.
+    beta_upper : float
+        From the lower bounds of ``N``: no certificate of this form can exceed it.
+    d_scales : tuple of float
+        ``(d1, d2)`` at the certified ``beta`` (``d2 = 1``).
+    certificate : Certificate
+        Theorem 2 certificate at ``beta`` (verified).
+    binding_rows : tuple of str
+        Rows of ``P~11`` whose scaled sums are within ``1e-6`` of the maximum.
+    """
+
+    status: str
+    reason: str
+    beta: float
+    beta_upper: float
+    delta: float
+    d_scales: tuple[float, float]
+    certificate: Certificate | None
+    binding_rows: tuple[str, ...]
+    method: str
+    norm_bound: NormBound = field(repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-Python representation."""
+        return {
+            "status": self.status,
+            "reason": self.reason,
+            "beta": _enc(self.beta),
+            "beta_upper": _enc(self.beta_upper),
+            "delta": self.delta,
+            "d_scales": list(self.d_scales),
+            "binding_rows": list(self.binding_rows),
+            "method": self.method,
+            "certificate": None if self.certificate is None else self.certificate.to_dict(),
+        }
+
+
+def max_beta(
+    lft: Interconnection,
+    delta: float,
+    *,
+    method: str = "perron",
+    solver: str | None = None,
+    rtol: float = 1e-9,
+    strictness: float = DEFAULT_STRICTNESS,
+    delta_lower: float | None = None,
+    norm_bound: NormBound | None = None,
+) -> BetaResult:
+    """Largest ``beta`` with a Theorem 2 certificate for ``||Delta||_{inf->inf} <= delta``.
+
+    Parameters
+    ----------
+    lft : Interconnection
+        From :func:`~robust_oco_cert.lft.build_lft`.
+    delta : float
+        Bound on the uncertainty's induced l-inf norm.
+    method : {"perron", "lp", "bisection"}
+        Closed form, cvxpy LP (Clarabel unless ``solver=``), or bisection on ``beta`` over the
+        exact interval test. The LP answer is re-verified without the solver.
+    delta_lower : float, optional
+        Lower bound on the true ``delta`` for the top of the bracket (default ``delta``).
+
+    Examples
+    --------
+    >>> from robust_oco_cert import lai_seiler
+    >>> res = max_beta(lai_seiler().lft(), delta=7.3273234326)
+    >>> round(res.beta, 6), res.status
+    (0.053437, 'certified')
+    """
+    lft = _as_lft(lft)
+    delta = check_nonnegative(delta, "delta")
+    strictness = check_positive(strictness, "strictness")
+    dl = delta if delta_lower is None else check_nonnegative(delta_lower, "delta_lower")
+    if dl > delta:
+        raise InputError(f"delta_lower = {dl!r} exceeds delta = {delta!r}")
+    check_options(method, "method", DSCALE_METHODS)
+    nb = _norms_of(lft, rtol, norm_bound)
+    bs_up = block_sums(nb.entrywise_upper, lft.nu)
+    bs_lo = block_sums(nb.entrywise_lower, lft.nu)
+    beta, s, reason = largest_beta(bs_up, delta, method=method, strictness=strictness,
+                                   solver=solver)
+    top, _, _ = largest_beta(bs_lo, dl, method="perron", strictness=strictness)
+    if math.isnan(beta):
+        return BetaResult(NOT_CERTIFIED, reason, math.nan, top, delta, (math.nan, 1.0), None, (),
+                          method, nb)
+    cert = _certificate_at(lft, nb, bs_up, delta, beta, s, method)
+    if not cert.certified and beta > 0:
+        # rounding at the optimum: step back by the strictness until the check passes
+        for k in range(1, 60):
+            b = beta * (1.0 - strictness * 2.0**k)
+            cert = _certificate_at(lft, nb, bs_up, delta, b, s, method)
+            if cert.certified:
+                beta = b
+                break
+    if not cert.certified:
+        return BetaResult(NOT_CERTIFIED, cert.reason, math.nan, top, delta, (s, 1.0), None, (),
+                          method, nb)
+    rows = scaled_row_sums(bs_up, delta, beta, s) if math.isfinite(beta) else np.zeros(0)
+    binding = tuple(_row_name(i, lft.nu) for i in np.flatnonzero(rows >= rows.max() - 1e-6))
+    return BetaResult(CERTIFIED, reason, beta, top, delta, (float(s), 1.0), cert, binding,
+                      method, nb)
+
+
+# --------------------------------------------------------------------------------------------
+# known Delta (SPEC section 4, beyond the paper)
+
+
+@dataclass(frozen=True)
+class KnownDeltaResult:
+    """``beta*_known = 1 / ||T_{w_hat <- u_oco}||_{inf->inf}`` for the loop with the true plant.
+
+    ``beta`` is certified (from the upper bound of the norm, times ``1 - strictness``);
+    ``beta_upper`` is from the lower bound. Small gain is exact for causal LTV operators of
+    l-inf gain ``<= beta`` (Khammash-Pearson): above ``beta_upper`` some such operator
+    destabilises the loop; the OCO gains are a smaller class, whose boundary may lie higher.
+    """
+
+    beta: float
+    beta_upper: float
+    norm: NormBound
+    loop_spectral_radius: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-Python representation."""
+        return {
+            "beta": _enc(self.beta),
+            "beta_upper": _enc(self.beta_upper),
+            "T_norm_lower": self.norm.lower,
+            "T_norm_upper": self.norm.upper,
+            "loop_spectral_radius": self.loop_spectral_radius,
+        }
+
+
+def known_delta_beta(
+    lft: Interconnection,
+    Delta: Any,
+    *,
+    rtol: float = 1e-9,
+    strictness: float = DEFAULT_STRICTNESS,
+) -> KnownDeltaResult:
+    """Certified ``beta`` for the loop with a *known* ``Delta(z)`` absorbed into the plant.
+
+    Raises :class:`~robust_oco_cert.UnstableSystemError` if the baseline does not stabilise
+    the true plant ``G (I + Delta)``.
+    """
+    lft = _as_lft(lft)
+    loop = closed_loop_with_delta(lft, as_system(Delta, "Delta"))
+    nb = linf_induced_norm(loop.T, rtol=rtol)
+    beta = math.inf if nb.upper == 0 else (1.0 - strictness) / nb.upper
+    top = math.inf if nb.lower == 0 else 1.0 / nb.lower
+    return KnownDeltaResult(beta, top, nb, loop.spectral_radius)
+
+
+# --------------------------------------------------------------------------------------------
+# Theorem 3
+
+
+def _as_gain_sequence(M_seq: Any) -> np.ndarray:
+    M = as_finite_array(M_seq, "M_seq")
+    if M.ndim == 2:
+        M = M[None]
+    if M.ndim != 3 or M.shape[0] == 0:
+        raise DimensionError(
+            f"M_seq must be a sequence of stacked gains, shape (T, nu, nx*H); found {M.shape}"
+        )
+    return M
+
+
+def fir_induced_norm(M_seq: Any) -> float:
+    """Theorem 3 (eq. MltvEquality): ``||M_LTV||_{inf->inf} = sup_t ||M_t||_{inf->inf}``.
+
+    ``M_seq`` has shape ``(T, nu, nx*H)`` (or one ``(nu, nx*H)`` gain): ``M_seq[t]`` is the
+    stacked ``[M_t^[0] ... M_t^[H-1]]`` of eq. (stackedM).
+    """
+    M = _as_gain_sequence(M_seq)
+    return float(max(induced_inf_norm(Mt) for Mt in M))
+
+
+def fir_worst_case_input(M_seq: Any, nx: int) -> tuple[np.ndarray, int]:
+    """Input ``w_hat`` with ``||w_hat||_inf = 1`` attaining Theorem 3's bound (direction (B)).
+
+    Returns ``(w_hat, t0)``: ``w_hat`` of shape ``(t0 + 1, nx)`` such that
+    ``u_oco[t0] = M_t0 W_t0`` has ``||u_oco[t0]||_inf = sup_t ||M_t||``, where ``W_t0`` stacks
+    ``w_hat[t0], ..., w_hat[t0-H+1]`` (eq. stackedW). The bound is attained exactly when
+    ``t0 >= H - 1``; earlier, the taps that reach before time 0 see zeros.
+    """
+    M = _as_gain_sequence(M_seq)
+    if M.shape[2] % nx:
+        raise DimensionError(f"M_seq has {M.shape[2]} columns, not a multiple of nx = {nx}")
+    H = M.shape[2] // nx
+    t0 = int(np.argmax(np.abs(M).sum(axis=2).max(axis=1)))
+    i = int(np.argmax(np.abs(M[t0]).sum(axis=1)))
+    signs = np.sign(M[t0, i]).reshape(H, nx)
+    w = np.zeros((t0 + 1, nx))
+    for lag in range(min(H, t0 + 1)):
+        w[t0 - lag] = signs[lag]
+    return w, t0
+
+
+# --------------------------------------------------------------------------------------------
+# one-call API
+
+
+@dataclass(frozen=True, eq=False)
+class MarginReport:
+    """Everything :func:`certify_margin` established, with a readable ``str()``."""
+
+    status: str
+    reason: str
+    beta: float
+    beta_upper: float
+    delta: float
+    delta_source: str
+    d_scales: tuple[float, float]
+    binding_rows: tuple[str, ...]
+    certificate: Certificate | None
+    theorem1_beta: float
+    known_delta: KnownDeltaResult | None
+    norm_bound: NormBound = field(repr=False)
+    lft: Interconnection = field(repr=False)
+    method: str = "perron"
+
+    @property
+    def certified(self) -> bool:
+        """Whether a positive ``beta`` was certified."""
+        return self.status == CERTIFIED
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-Python (JSON-ready) representation."""
+        return {
+            "status": self.status,
+            "reason": self.reason,
+            "beta_certified": _enc(self.beta),
+            "beta_upper": _enc(self.beta_upper),
+            "delta": self.delta,
+            "delta_source": self.delta_source,
+            "d_scales": list(self.d_scales),
+            "binding_rows": list(self.binding_rows),
+            "theorem1_beta": _enc(self.theorem1_beta),
+            "known_delta": None if self.known_delta is None else self.known_delta.to_dict(),
+            "P11_norm": {"lower": self.norm_bound.lower, "upper": self.norm_bound.upper,
+                         "horizon": self.norm_bound.horizon},
+            "N_lower": self.norm_bound.entrywise_lower.tolist(),
+            "N_upper": self.norm_bound.entrywise_upper.tolist(),
+            "method": self.method,
+            "certificate": None if self.certificate is None else self.certificate.to_dict(),
+        }
+
+    def __str__(self) -> str:
+        def f(x: float) -> str:
+            return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.6g}"
+
+        nb = self.norm_bound
+        lines = [
+            "robust_oco_cert margin report (induced l-inf norm, Theorem 2 of Lai & Seiler)",
+            f"  status                      : {self.status}"
+            + (f" -- {self.reason}" if self.reason else ""),
+            f"  uncertainty bound delta     : {f(self.delta)}  ({self.delta_source})",
+            f"  ||P11|| (certified bracket) : [{nb.lower:.9g}, {nb.upper:.9g}]  "
+            f"(horizon {nb.horizon})",
+            f"  certified beta (Theorem 2)  : {f(self.beta)}",
+            f"  top of bracket              : {f(self.beta_upper)}  "
+            "(no certificate of this form exceeds it)",
+            f"  Theorem 1 (unscaled) beta   : {f(self.theorem1_beta)}"
+            + ("  (delta ||P11|| >= 1)" if math.isnan(self.theorem1_beta) else ""),
+        ]
+        if self.certified:
+            d1, d2 = self.d_scales
+            lines.append(f"  D-scales (d1, d2)           : ({d1:.6g}, {d2:.6g})   "
+                         f"d2/d1 = {d2 / d1:.6g}")
+            lines.append(f"  binding rows                : {', '.join(self.binding_rows)}")
+            if self.certificate is not None:
+                lines.append(f"  ||P~11|| at certified beta : <= "
+                             f"{self.certificate.scaled_norm_upper:.12g}  "
+                             f"(margin {self.certificate.margin:.3g})")
+        if self.known_delta is not None:
+            kd = self.known_delta
+            lines.append(f"  known-Delta beta            : {f(kd.beta)}  (bracket top "
+                         f"{f(kd.beta_upper)}; exact for LTV operators of that gain)")
+        if self.certified:
+            lines.append("  meaning: OCO gains with sup_t ||M_t||_inf->inf <= certified beta keep "
+                         "the loop l-inf stable for every LTI Delta with ||Delta|| <= delta.")
+        return "\n".join(lines)
+
+
+def certify_margin(
+    A: Any,
+    B: Any,
+    K: Any,
+    *,
+    delta: float | None = None,
+    Delta: Any = None,
+    estimator: Estimator | None = None,
+    method: str = "perron",
+    solver: str | None = None,
+    rtol: float = 1e-9,
+    strictness: float = DEFAULT_STRICTNESS,
+) -> MarginReport:
+    """Certify how large the learned OCO gains may be: the one-call API.
+
+    Parameters
+    ----------
+    A, B : array_like
+        Nominal plant ``x+ = A x + B v`` (eq. nominal-plant).
+    K : array_like or system-like
+        Baseline: static gain (``u = -K x``) or discrete LTI ``K(z)``.
+    delta : float, optional
+        Bound on ``||Delta||_{inf->inf}``. If omitted, ``Delta`` must be given and its certified
+        upper bound is used.
+    Delta : system-like, optional
+        The true uncertainty ``Delta(z)`` (``G~ = G (I + Delta)``); adds the known-Delta
+        certificate.
+    estimator : Estimator, optional
+        Default: the one-step reconstruction eq. (what).
+    method : {"perron", "lp", "bisection"}
+        How the largest ``beta`` is found (all agree; see :mod:`~robust_oco_cert.dscales`).
+
+    Examples
+    --------
+    >>> from robust_oco_cert import lai_seiler
+    >>> ex = lai_seiler()
+    >>> rep = certify_margin(ex.A, ex.B, ex.K, Delta=ex.Delta)
+    >>> rep.status, round(rep.beta, 4), round(rep.known_delta.beta, 4)
+    ('certified', 0.0534, 1.1789)
+    """
+    check_options(method, "method", DSCALE_METHODS)
+    if delta is None and Delta is None:
+        raise InputError("give delta (a bound on ||Delta||_inf->inf) or Delta (the uncertainty)")
+    lft = build_lft(A, B, K, estimator=estimator)
+    known = None
+    delta_lower = None
+    if Delta is not None:
+        Dsys = as_system(Delta, "Delta")
+        nd = linf_induced_norm(Dsys, rtol=rtol)
+        if delta is None:
+            delta, delta_lower, source = nd.upper, nd.lower, "certified upper bound of ||Delta||"
+        else:
+            delta = check_nonnegative(delta, "delta")
+            if delta < nd.lower:
+                raise InputError(
+                    f"delta = {delta!r} is below ||Delta||_inf->inf >= {nd.lower:.9g}: the given "
+                    "Delta violates the stated bound"
+                )
+            source = "given (checked against Delta)"
+        known = known_delta_beta(lft, Dsys, rtol=rtol, strictness=strictness)
+    else:
+        delta = check_nonnegative(delta, "delta")
+        source = "given"
+    nb = linf_induced_norm(lft.P11, rtol=rtol)
+    res = max_beta(lft, delta, method=method, solver=solver, rtol=rtol, strictness=strictness,
+                   delta_lower=delta_lower, norm_bound=nb)
+    p11 = nb.upper
+    t1 = math.nan if delta * p11 >= 1 else ((1 - strictness) / p11 if p11 > 0 else math.inf)
+    return MarginReport(res.status, res.reason, res.beta, res.beta_upper, delta, source,
+                        res.d_scales, res.binding_rows, res.certificate, t1, known, nb, lft,
+                        method)
