@@ -488,7 +488,7 @@ def max_beta(
         return BetaResult(NOT_CERTIFIED, cert.reason, math.nan, top, delta, (s, 1.0), None, (),
                           method, nb)
     rows = scaled_row_sums(bs_up, delta, beta, s) if math.isfinite(beta) else np.zeros(0)
-    binding = tuple(_row_name(i, lft.nu) for i in np.flatnonzero(rows >= rows.max() - 1e-6))
+    binding = tuple(_row_name(int(i), lft.nu) for i in np.flatnonzero(rows >= rows.max() - 1e-6))
     return BetaResult(CERTIFIED, reason, beta, top, delta, (float(s), 1.0), cert, binding,
                       method, nb)
 

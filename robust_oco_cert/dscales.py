@@ -191,7 +191,7 @@ def _gp_scale(bs: BlockSums, delta: float, beta: float, solver: str | None) -> f
         return 1.0
     prob = cp.Problem(cp.Minimize(gamma), cons)
     _solve(prob, solver, gp=True)
-    return float(s.value)
+    return float(s.value)  # type: ignore[arg-type]
 
 
 def _solve(prob: Any, solver: str | None, *, gp: bool = False) -> None:
@@ -312,7 +312,7 @@ def _lp_beta(bs: BlockSums, delta: float, one: float, solver: str | None) -> tup
     _solve(prob, solver)
     if prob.status == cp.UNBOUNDED or beta.value is None:
         return math.inf, 1.0
-    s_val = float(s.value)
+    s_val = float(s.value)  # type: ignore[arg-type]
     # re-verify without the solver: the largest beta that is feasible for this s, exactly
     beta_s = _beta_for_scale(bs, delta, s_val, one)
     return beta_s, s_val
