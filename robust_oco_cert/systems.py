@@ -240,8 +240,8 @@ def impulse_response(sys: Any, n: int) -> np.ndarray:
 
     Examples
     --------
-    >>> impulse_response(([[0.5]], [[1.0]], [[2.0]], [[0.0]]), 4)[:, 0, 0]
-    array([0.  , 2.  , 1.  , 0.5 ])
+    >>> impulse_response(([[0.5]], [[1.0]], [[2.0]], [[0.0]]), 4)[:, 0, 0].tolist()
+    [0.0, 2.0, 1.0, 0.5]
     """
     G = as_system(sys)
     n = int(n)
