@@ -60,6 +60,13 @@ from .simulate import (
     step_disturbance,
 )
 from .systems import DiscreteSystem, as_system, impulse_response, series, spectral_radius
+from .validate import (
+    AdversarialRuns,
+    BoundarySearch,
+    CertificateValidation,
+    Witness,
+    validate_certificate,
+)
 
 __version__ = "0.1.0"
 
@@ -116,4 +123,9 @@ __all__ = [
     "Reproduction",
     "evaluate_realization",
     "reproduce",
+    "AdversarialRuns",
+    "BoundarySearch",
+    "CertificateValidation",
+    "Witness",
+    "validate_certificate",
 ]

@@ -136,7 +136,15 @@ class _Loop:
     Cz: np.ndarray  # (nw, nz): window W_t without the D_z u term
     Dz: np.ndarray  # (nw, nu)
     T: DiscreteSystem
-    norm: NormBound
+    norm: NormBound | None  # None: T vanishes (see _t_norm)
+
+    @property
+    def known(self) -> tuple[float, float]:
+        """Certified bracket of ``1/‖T‖_{∞→∞}`` (``inf`` when ``T`` vanishes)."""
+        if self.norm is None:
+            return math.inf, math.inf
+        lo = 1.0 / self.norm.upper
+        return lo, (math.inf if self.norm.lower == 0.0 else 1.0 / self.norm.lower)
 
     @property
     def nz(self) -> int:
@@ -182,7 +190,26 @@ def _augment(name: str, loop: DeltaLoop, H: int) -> _Loop:
     Bz[:n] = Bu
     Bz[n:] = Dz[:nm]
     T = loop.T
-    return _Loop(name=name, Az=Az, Bz=Bz, Cz=Cz, Dz=Dz, T=T, norm=linf_induced_norm(T))
+    return _Loop(name=name, Az=Az, Bz=Bz, Cz=Cz, Dz=Dz, T=T, norm=_t_norm(T))
+
+
+def _t_norm(T: DiscreteSystem) -> NormBound | None:
+    """Certified ``‖T‖_{∞→∞}``, or ``None`` if ``T`` vanishes.
+
+    ``T`` vanishes when ``D = 0`` and ``C A^j B = 0`` for ``j < n`` (then every Markov parameter
+    is zero by Cayley–Hamilton), tested to rounding: ``|C A^j B| ≤ 1e-12 ‖C‖ ‖A‖^j ‖B‖``. This
+    is the case of the nominal plant with the one-step estimator (``ŵ ← u^{oco}`` is
+    identically zero, SPEC §2), where no norm bound with a relative tolerance exists.
+    """
+    X, nA = T.B, float(np.linalg.norm(T.A, 2)) if T.nstates else 0.0
+    scale = float(np.linalg.norm(T.C, 2) * np.linalg.norm(T.B, 2)) if T.nstates else 0.0
+    zero = not np.any(T.D)
+    for _ in range(T.nstates):
+        if not zero:
+            break
+        zero = float(np.abs(T.C @ X).max()) <= 1e-12 * scale
+        X, scale = T.A @ X, scale * nA
+    return None if zero else linf_induced_norm(T)
 
 
 def _unit_vertices(nu: int, nw: int, rng: np.random.Generator) -> np.ndarray:
@@ -622,6 +649,10 @@ def _none_if_nan(x: float) -> float | None:
     return None if math.isnan(x) else x
 
 
+def _json_float(x: float) -> float | str:
+    return "inf" if math.isinf(x) else x
+
+
 @dataclass(frozen=True, eq=False)
 class Witness:
     """A gain sequence with ``‖M_t‖_{∞→∞} ≤ β`` that makes the loop grow exponentially.
@@ -737,8 +768,11 @@ class CertificateValidation:
     plants : tuple of str
         Plants simulated (``"true"`` for a given ``Δ``; ``"+delta"``, ``"-delta"`` for ``δ``;
         ``"nominal"`` without either).
-    T_norms : tuple of NormBound
-        Certified bounds on ``‖T_{ŵ←u^{oco}}‖_{∞→∞}`` per plant.
+    T_norms : tuple of NormBound or None
+        Certified bounds on ``‖T_{ŵ←u^{oco}}‖_{∞→∞}`` per plant; ``None`` where ``T`` vanishes
+        (nominal plant with the one-step estimator), i.e. ``β*_known = ∞``.
+    known : tuple of (float, float)
+        Certified bracket of ``1/‖T‖_{∞→∞}`` per plant.
     runs : AdversarialRuns
         All runs at ``beta``.
     witness : Witness or None
@@ -752,7 +786,8 @@ class CertificateValidation:
     beta: float
     H: int
     plants: tuple[str, ...]
-    T_norms: tuple[NormBound, ...]
+    T_norms: tuple[NormBound | None, ...]
+    known: tuple[tuple[float, float], ...]
     runs: AdversarialRuns
     witness: Witness | None
     search: BoundarySearch | None
@@ -766,9 +801,7 @@ class CertificateValidation:
     @property
     def beta_known(self) -> tuple[float, float]:
         """Certified bracket of ``β*_known = min over plants of 1/‖T‖_{∞→∞}`` (SPEC §4 (a))."""
-        lo = min(1.0 / n.upper for n in self.T_norms)
-        hi = min(math.inf if n.lower == 0 else 1.0 / n.lower for n in self.T_norms)
-        return lo, hi
+        return min(k[0] for k in self.known), min(k[1] for k in self.known)
 
     @property
     def gap_to_beta(self) -> float | None:
@@ -800,8 +833,9 @@ class CertificateValidation:
         return {
             "beta": self.beta, "H": self.H, "plants": list(self.plants), "seed": self.seed,
             "passed": self.passed,
-            "T_norm": [{"lower": n.lower, "upper": n.upper} for n in self.T_norms],
-            "beta_known": [lo, hi],
+            "T_norm": [None if n is None else {"lower": n.lower, "upper": n.upper}
+                       for n in self.T_norms],
+            "beta_known": [_json_float(lo), _json_float(hi)],
             "runs": self.runs.to_dict(),
             "witness": None if self.witness is None else self.witness.to_dict(),
             "search": None if self.search is None else self.search.to_dict(),
@@ -1048,24 +1082,27 @@ def validate_certificate(
         plants = [("+delta", dl * np.eye(nu)), ("-delta", -dl * np.eye(nu))]
     else:
         plants = [("nominal", np.zeros((nu, nu)))]
-    loops = [_augment(name, closed_loop_with_delta(lft, D), H) for name, D in plants]
+    bmax = None if beta_max is None else check_positive(beta_max, "beta_max")
+    if search_above and bmax is not None and bmax <= beta:
+        raise InputError(f"beta_max must exceed beta = {beta!r}; found {bmax!r}")
     if isinstance(seed, np.random.Generator):
         seed_int = int(seed.integers(0, 2**63 - 1))
     else:
         seed_int = _check_int(seed, "seed", 0)
+    loops = [_augment(name, closed_loop_with_delta(lft, D), H) for name, D in plants]
     ev = _Evaluator(loops, fams, T, n_random, n_periodic, max_products, growth_tol, seed_int)
     at_beta = ev.runs(beta)
     witness = ev.witness(at_beta) if at_beta.any_diverged else None
     search = None
     if search_above:
-        known = min(1.0 / lp.norm.upper for lp in loops)
-        top = 20.0 * max(beta, known)
-        bmax = top if beta_max is None else check_positive(beta_max, "beta_max")
-        if bmax <= beta:
-            raise InputError(f"beta_max must exceed beta = {beta!r}; found {bmax!r}")
-        search = _search(ev, beta, at_beta, known, bmax, search_rtol)
+        known = min(lp.known[0] for lp in loops)
+        if bmax is None:
+            bmax = 20.0 * max(beta, known if math.isfinite(known) else 1.0)
+        start = min(max(beta, known), bmax)
+        search = _search(ev, beta, at_beta, start, bmax, search_rtol)
     return CertificateValidation(
         beta=beta, H=H, plants=tuple(lp.name for lp in loops),
-        T_norms=tuple(lp.norm for lp in loops), runs=at_beta, witness=witness, search=search,
+        T_norms=tuple(lp.norm for lp in loops), known=tuple(lp.known for lp in loops),
+        runs=at_beta, witness=witness, search=search,
         seed=seed_int,
     )
