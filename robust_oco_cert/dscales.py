@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from ._validation import check_nonnegative, check_options
-from .exceptions import InputError, SolverError
+from .exceptions import InputError, NumericalError, SolverError
 
 __all__ = [
     "BlockSums",
@@ -238,39 +238,57 @@ def largest_beta(
             "violates the small-gain condition, so no beta >= 0 is certifiable"
         )
     if method == "perron":
-        beta, s = _perron_beta(bs, delta, one)
+        beta = _perron_beta(bs, delta, one)
     elif method == "lp":
-        beta, s = _lp_beta(bs, delta, one, solver)
+        beta = _lp_beta(bs, delta, one, solver)
     else:
-        beta, s = _bisection_beta(bs, delta, one)
+        beta = _bisection_beta(bs, delta, one)
     if beta == math.inf:
-        return beta, s, "the learned gains do not enter the loop through P11: every beta passes"
-    # the answer is the largest beta feasible at the returned scale, recomputed exactly
-    return _beta_for_scale(bs, delta, s, one), s, ""
+        return beta, 1.0, "the learned gains do not enter the loop through P11: every beta passes"
+    return (*_verified_beta(bs, delta, beta, one, method), "")
 
 
-def _perron_beta(bs: BlockSums, delta: float, one: float) -> tuple[float, float]:
+#: Relative first step back from a method's ``beta`` in :func:`_verified_beta`.
+_VERIFY_STEP = 1e-12
+
+
+def _verified_beta(
+    bs: BlockSums, delta: float, beta: float, one: float, method: str
+) -> tuple[float, float]:
+    """Largest ``beta (1 - 1e-12 4^k)`` that passes the exact interval test, and a scale inside.
+
+    The answer of every method is re-verified here without any solver. Not by "the largest
+    ``beta`` at the method's scale": at the optimum a row of ``R2`` is often dominated by
+    ``delta a_k s`` with ``b_k`` at rounding level (the zero ``w_hat <- u_oco`` block of the
+    one-step estimator has an upper bound of about ``1e-12``), and ``(one - delta a_k s) / b_k``
+    then cancels catastrophically (observed: 12 % too low, or ``nan``). The endpoints of the
+    ``s`` interval at fixed ``beta`` do not cancel; stepping back by ``1e-12`` relative opens it
+    to a width far above rounding.
+    """
+    for k in range(12):  # up to about 4e-6 relative, far above any solver tolerance used here
+        b = beta * (1.0 - _VERIFY_STEP * 4.0**k)
+        s_lo, s_hi = _scale_interval(bs, delta, b, one)
+        if s_lo <= s_hi and s_hi > 0:
+            return b, _pick_scale(s_lo, s_hi)
+    err = SolverError if method == "lp" else NumericalError
+    raise err(
+        f"method {method!r} returned beta = {beta!r}, which fails the exact Theorem 2 interval "
+        "test even 4e-6 below it; try another method="
+    )
+
+
+def _perron_beta(bs: BlockSums, delta: float, one: float) -> float:
     with np.errstate(divide="ignore"):
         ratios = np.where(bs.b1 > 0, (one - delta * bs.a1) / bs.b1, math.inf)
     alpha = float(ratios.min()) if ratios.size else math.inf
     if alpha == math.inf:
+        # sup over s -> 0 (not attained; _verified_beta steps back to an attained beta)
         denom = float(bs.b2.max()) if bs.b2.size else 0.0
-        if denom == 0.0:
-            return math.inf, 1.0
-        # sup over s -> 0, not attained: take s small enough to lose a relative 1e-12 only
-        a2 = float(np.max(delta * bs.a2))
-        s = 1e-12 * one / a2 if a2 > 0 else 1.0
-        return one / denom, s
+        return math.inf if denom == 0.0 else one / denom
     denom = float(np.max(alpha * bs.b2 + delta * bs.a2)) if bs.a2.size else 0.0
     if denom == 0.0:
-        return math.inf, 1.0
-    s = one / denom
-    return alpha * s, s
-
-
-def _best_s_for(bs: BlockSums, delta: float, beta: float, one: float) -> float:
-    s_lo, s_hi = _scale_interval(bs, delta, beta, one)
-    return _pick_scale(s_lo, s_hi) if s_lo <= s_hi else s_lo
+        return math.inf
+    return alpha * one / denom
 
 
 def _feasible(bs: BlockSums, delta: float, beta: float, one: float) -> bool:
@@ -278,14 +296,14 @@ def _feasible(bs: BlockSums, delta: float, beta: float, one: float) -> bool:
     return s_lo <= s_hi
 
 
-def _bisection_beta(bs: BlockSums, delta: float, one: float) -> tuple[float, float]:
+def _bisection_beta(bs: BlockSums, delta: float, one: float) -> float:
     if not _feasible(bs, delta, 0.0, one):
-        return math.nan, math.nan
+        return math.nan
     hi = 1.0
     while _feasible(bs, delta, hi, one):
         hi *= 2.0
         if hi > 1e300:
-            return math.inf, 1.0
+            return math.inf
     lo = 0.0 if hi == 1.0 else hi / 2.0
     while hi - lo > 1e-15 * hi:
         mid = 0.5 * (lo + hi)
@@ -293,36 +311,44 @@ def _bisection_beta(bs: BlockSums, delta: float, one: float) -> tuple[float, flo
             lo = mid
         else:
             hi = mid
-    return lo, _best_s_for(bs, delta, lo, one)
+    return lo
 
 
-def _lp_beta(bs: BlockSums, delta: float, one: float, solver: str | None) -> tuple[float, float]:
-    """SPEC section 4 LP: maximise beta s.t. the scaled rows with ``d2 = 1, s = d1``."""
+def _lp_beta(bs: BlockSums, delta: float, one: float, solver: str | None) -> float:
+    """SPEC section 4 LP: maximise beta s.t. the scaled rows with ``d2 = 1, s = d1``.
+
+    Solved in the normalised variables ``x = beta / beta_ref``, ``y = s / s_ref`` with a priori
+    magnitudes ``beta_ref >= beta* >= beta_ref / 2`` (from ``beta <= alpha s`` on ``R1`` and
+    ``beta b_k, delta a_k s <= one`` on ``R2``, ``alpha = min_{R1} (one - delta a_i) / b_i``)
+    and ``s_ref = beta_ref / alpha``, so every coefficient is at most 1 and the optimum is of
+    order 1. Unnormalised, the LP is badly scaled whenever ``beta*`` is large (``delta = 0``
+    gives ``beta* ~ 1e12`` with the one-step estimator, which Clarabel reports as unbounded).
+    The change of variables is positive and diagonal: it does not change the LP's answer.
+    Unboundedness is decided exactly (``beta_ref = inf``), not by the solver.
+    """
     import cvxpy as cp
 
-    scale = max(float(np.max(bs.b1, initial=0.0)), float(np.max(bs.b2, initial=0.0)), 1e-300)
-    beta = cp.Variable(nonneg=True)  # in units of 1/scale
-    s = cp.Variable(nonneg=True)
-    cons = []
-    if bs.a1.size:
-        cons.append(delta * bs.a1 * s + (bs.b1 / scale) * beta <= one * s)
-    if bs.a2.size:
-        cons.append(delta * bs.a2 * s + (bs.b2 / scale) * beta <= one)
-    prob = cp.Problem(cp.Maximize(beta), cons)
+    da1, da2 = delta * bs.a1, delta * bs.a2
+    with np.errstate(divide="ignore"):
+        alpha = float(np.min(np.where(bs.b1 > 0, (one - da1) / bs.b1, math.inf), initial=math.inf))
+        b2max, da2max = float(np.max(bs.b2, initial=0.0)), float(np.max(da2, initial=0.0))
+        beta_ref = min(one / b2max if b2max > 0 else math.inf,
+                       alpha * one / da2max if da2max > 0 else math.inf)
+    if beta_ref == math.inf:
+        return math.inf
+    if alpha < math.inf:
+        s_ref = beta_ref / alpha
+    else:
+        s_ref = one / da2max if da2max > 0 else 1.0
+    x = cp.Variable(nonneg=True)
+    y = cp.Variable(nonneg=True)
+    cons = [da1 * y + (bs.b1 * (beta_ref / s_ref)) * x <= one * y,
+            (da2 * s_ref) * y + (bs.b2 * beta_ref) * x <= one]
+    prob = cp.Problem(cp.Maximize(x), cons)
     _solve(prob, solver)
-    if prob.status == cp.UNBOUNDED or beta.value is None:
-        return math.inf, 1.0
-    s_val = float(s.value)  # type: ignore[arg-type]
-    # re-verify without the solver: the largest beta that is feasible for this s, exactly
-    beta_s = _beta_for_scale(bs, delta, s_val, one)
-    return beta_s, s_val
-
-
-def _beta_for_scale(bs: BlockSums, delta: float, s: float, one: float) -> float:
-    """Largest ``beta`` for which every scaled row is ``<= one`` at the fixed scale ``s``."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        c1 = np.where(bs.b1 > 0, s * (one - delta * bs.a1) / bs.b1, math.inf)
-        c2 = np.where(bs.b2 > 0, (one - delta * bs.a2 * s) / bs.b2, math.inf)
-    if np.any(delta * bs.a1 >= one) or np.any(delta * bs.a2 * s > one):
-        return math.nan
-    return float(min(c1.min(initial=math.inf), c2.min(initial=math.inf)))
+    if prob.status == cp.UNBOUNDED or x.value is None:
+        raise SolverError(
+            f"cvxpy solver {solver or 'CLARABEL'} reported status {prob.status!r} for a bounded "
+            f"LP (beta <= {beta_ref:.6g}); try another solver= or method="
+        )
+    return float(x.value) * beta_ref  # verified by _verified_beta
