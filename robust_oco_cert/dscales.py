@@ -141,9 +141,14 @@ def best_scale(
 ) -> tuple[float, float]:
     """Best ``s = d1/d2`` for fixed ``beta``; returns ``(s, scaled_norm(s))``.
 
-    The returned norm is recomputed from ``s`` (never taken from a solver).
+    The returned norm is recomputed from ``s`` (never taken from a solver). Where the infimum
+    over ``s`` is only approached (``s -> 0`` or ``inf``, e.g. when whole rows of ``N`` vanish),
+    ``s`` is finite and its norm within a relative ``1e-12`` of the infimum (or, if the infimum
+    is 0, below ``1e-12`` times the norm at ``s = 1``).
     """
     check_options(method, "method", DSCALE_METHODS)
+    delta = check_nonnegative(delta, "delta")
+    beta = check_nonnegative(beta, "beta")
     if method == "lp":
         s = _gp_scale(bs, delta, beta, solver)
     else:
@@ -151,7 +156,10 @@ def best_scale(
             gamma = _perron_gamma(bs, delta, beta)
         else:
             gamma = _bisect_gamma(bs, delta, beta)
-        s_lo, s_hi = _scale_interval(bs, delta, beta, gamma * (1 + 1e-15))
+        # aim just above the infimum: the s interval is then non-empty despite rounding, and
+        # bounded when the infimum is not attained (gamma * (1 + 1e-15) could give s = inf)
+        target = gamma * (1 + 1e-12) if gamma > 0 else 1e-12 * scaled_norm(bs, delta, beta, 1.0)
+        s_lo, s_hi = _scale_interval(bs, delta, beta, target)
         s = _pick_scale(s_lo, s_hi) if s_lo <= s_hi else max(s_lo, np.finfo(float).tiny)
     return s, scaled_norm(bs, delta, beta, s)
 
@@ -187,17 +195,22 @@ def _gp_scale(bs: BlockSums, delta: float, beta: float, solver: str | None) -> f
         terms = ([delta * a * s] if delta * a > 0 else []) + ([b] if b > 0 else [])
         if terms:
             cons.append(sum(terms) / gamma <= 1)
-    if not cons:
-        return 1.0
+    if not any(v.id == s.id for c in cons for v in c.variables()):
+        return 1.0  # no row depends on s (the solver would leave s.value = None)
     prob = cp.Problem(cp.Minimize(gamma), cons)
     _solve(prob, solver, gp=True)
-    return float(s.value)  # type: ignore[arg-type]
+    if s.value is None:  # UNBOUNDED in log space: gamma -> 0 as s -> 0 or inf
+        raise SolverError(
+            "the geometric program is unbounded: the scaled norm tends to 0 as s -> 0 or inf "
+            "(rows of N vanish) and no best scale is attained; use method='perron'"
+        )
+    return float(s.value)
 
 
 def _solve(prob: Any, solver: str | None, *, gp: bool = False) -> None:
     import cvxpy as cp
 
-    name = solver or "CLARABEL"
+    name = (solver or "CLARABEL").upper()  # cvxpy's solver names are upper case
     if name not in cp.installed_solvers():
         raise InputError(
             f"solver {name!r} is not installed for cvxpy; installed: {cp.installed_solvers()}"
