@@ -476,10 +476,14 @@ def max_beta(
         return BetaResult(NOT_CERTIFIED, reason, math.nan, top, delta, (math.nan, 1.0), None, (),
                           method, nb)
     cert = _certificate_at(lft, nb, bs_up, delta, beta, s, method)
-    if not cert.certified and beta > 0:
-        # rounding at the optimum: step back by the strictness until the check passes
+    if not cert.certified and 0 < beta < math.inf:
+        # rounding at the optimum: step back (relative strictness * 2^k, at least 2 ulp, never
+        # to a negative beta, which would pass every check) until the check passes
+        step = max(strictness, float(np.finfo(float).eps))
         for k in range(1, 60):
-            b = beta * (1.0 - strictness * 2.0**k)
+            if step * 2.0**k >= 1.0:
+                break
+            b = beta * (1.0 - step * 2.0**k)
             cert = _certificate_at(lft, nb, bs_up, delta, b, s, method)
             if cert.certified:
                 beta = b
@@ -487,7 +491,7 @@ def max_beta(
     if not cert.certified:
         return BetaResult(NOT_CERTIFIED, cert.reason, math.nan, top, delta, (s, 1.0), None, (),
                           method, nb)
-    rows = scaled_row_sums(bs_up, delta, beta, s) if math.isfinite(beta) else np.zeros(0)
+    rows = scaled_row_sums(bs_up, delta, beta, s)  # finite: beta = inf passes only if b = 0
     binding = tuple(_row_name(int(i), lft.nu) for i in np.flatnonzero(rows >= rows.max() - 1e-6))
     return BetaResult(CERTIFIED, reason, beta, top, delta, (float(s), 1.0), cert, binding,
                       method, nb)
