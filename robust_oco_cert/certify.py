@@ -575,18 +575,24 @@ def fir_induced_norm(M_seq: Any) -> float:
 def fir_worst_case_input(M_seq: Any, nx: int) -> tuple[np.ndarray, int]:
     """Input ``w_hat`` with ``||w_hat||_inf = 1`` attaining Theorem 3's bound (direction (B)).
 
-    Returns ``(w_hat, t0)``: ``w_hat`` of shape ``(t0 + 1, nx)`` such that
-    ``u_oco[t0] = M_t0 W_t0`` has ``||u_oco[t0]||_inf = sup_t ||M_t||``, where ``W_t0`` stacks
-    ``w_hat[t0], ..., w_hat[t0-H+1]`` (eq. stackedW). The bound is attained exactly when
-    ``t0 >= H - 1``; earlier, the taps that reach before time 0 see zeros.
+    Returns ``(w_hat, t0)``: ``w_hat`` of shape ``(t0 + 1, nx)`` (zero before time 0) such that
+    ``u_oco[t0] = M_t0 W_t0``, where ``W_t0`` stacks ``w_hat[t0], ..., w_hat[t0-H+1]``
+    (eq. stackedW), has the largest ``||u_oco[t0]||_inf`` that any such input can produce:
+    ``sup_t ||M_t||`` whenever that is attained at some ``t >= H - 1`` (always for a constant
+    gain). At ``t < H - 1`` the taps that reach before time 0 see zeros, so ``t0`` is chosen
+    by the row sums of the taps that can be reached (the first ``t + 1``).
     """
     M = _as_gain_sequence(M_seq)
+    if isinstance(nx, bool) or not isinstance(nx, int | np.integer) or nx < 1:
+        raise InputError(f"nx must be a positive integer; found {nx!r}")
     if M.shape[2] % nx:
         raise DimensionError(f"M_seq has {M.shape[2]} columns, not a multiple of nx = {nx}")
-    H = M.shape[2] // nx
-    t0 = int(np.argmax(np.abs(M).sum(axis=2).max(axis=1)))
-    i = int(np.argmax(np.abs(M[t0]).sum(axis=1)))
-    signs = np.sign(M[t0, i]).reshape(H, nx)
+    T, nu, H = M.shape[0], M.shape[1], M.shape[2] // nx
+    taps = np.abs(M).reshape(T, nu, H, nx).sum(axis=3)  # row sums of each tap M_t^[lag]
+    reach = np.cumsum(taps, axis=2)[np.arange(T), :, np.minimum(np.arange(T), H - 1)]
+    t0 = int(np.argmax(reach.max(axis=1)))
+    i = int(np.argmax(reach[t0]))
+    signs = np.where(M[t0, i] >= 0, 1.0, -1.0).reshape(H, nx)  # sign(0) = 0 would lose the peak
     w = np.zeros((t0 + 1, nx))
     for lag in range(min(H, t0 + 1)):
         w[t0 - lag] = signs[lag]
