@@ -54,6 +54,11 @@ def load_system_file(path: str | Path) -> dict[str, Any]:
                 raw: dict[str, Any] = {k: data[k] for k in data.files}
         except (ValueError, OSError) as exc:
             raise CertificateFormatError(f"cannot read {path.name} as .npz: {exc}") from exc
+        except (TypeError, AttributeError) as exc:  # a bare .npy array is no context manager
+            raise CertificateFormatError(
+                f"{path.name} is not an .npz archive (a single .npy array?): save it with "
+                "numpy.savez(path, A=..., B=..., K=..., delta=...)"
+            ) from exc
     elif path.suffix == ".json":
         try:
             raw = json.loads(path.read_text())
@@ -79,7 +84,12 @@ def load_system_file(path: str | Path) -> dict[str, Any]:
         out["Delta"] = tuple(_numeric(raw[k], k, path.name) for k in
                              ("Delta_A", "Delta_B", "Delta_C", "Delta_D"))
     if "delta" in raw:
-        out["delta"] = float(_numeric(raw["delta"], "delta", path.name))
+        delta = _numeric(raw["delta"], "delta", path.name)
+        if delta.size != 1:
+            raise CertificateFormatError(
+                f"{path.name}: delta must be one number; found shape {delta.shape}"
+            )
+        out["delta"] = float(delta.reshape(()))
     if "delta" not in out and "Delta" not in out:
         raise CertificateFormatError(f"{path.name} must give delta or Delta_A..Delta_D")
     if "method" in raw:
@@ -116,7 +126,7 @@ def _cmd_certify(args: argparse.Namespace) -> int:
     if args.out and report.certificate is not None:
         Path(args.out).write_text(report.certificate.to_json(indent=1))
     if args.json:
-        print(json.dumps(report.to_dict(), indent=1, default=_json_default))
+        print(json.dumps(_strict_json(report.to_dict()), indent=1, allow_nan=False))
     else:
         print(title)
         print(report)
@@ -126,10 +136,15 @@ def _cmd_certify(args: argparse.Namespace) -> int:
     return EXIT_OK if report.certified else EXIT_NOT_CERTIFIED
 
 
-def _json_default(x: Any) -> Any:
-    if isinstance(x, float) and math.isinf(x):
-        return "inf"
-    raise TypeError(type(x).__name__)
+def _strict_json(x: Any) -> Any:
+    """Replace non-finite floats, which are not JSON: nan -> null, inf -> "inf"."""
+    if isinstance(x, dict):
+        return {k: _strict_json(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_strict_json(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    return x
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
@@ -219,6 +234,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args))
     except (RobustOCOError, ValueError, OSError) as exc:
         print(f"robust-oco-cert: error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    except Exception as exc:  # an uncaught exception would exit 1, i.e. "not certified"
+        print(f"robust-oco-cert: internal error: {type(exc).__name__}: {exc} (please report)",
+              file=sys.stderr)
         return EXIT_ERROR
 
 
