@@ -1,0 +1,640 @@
+r"""Certified H-infinity norms (induced l2 gains) of stable discrete LTI systems.
+
+For a Schur-stable system ``G(z) = C (zI - A)^{-1} B + D`` the induced ``l2 -> l2`` norm is the
+H-infinity norm ``||G||_inf = max_{w in [0, pi]} sigma_max(G(e^{jw}))``. :func:`hinf_norm`
+returns a bracket ``lower <= ||G||_inf <= upper`` (a :class:`HinfBound`), never a bare float.
+
+What is certified
+-----------------
+``upper`` is certified for the system defined by the given floating-point matrices. It comes
+with a matrix ``X = X'`` for which the bounded-real (KYP) inequality
+
+.. math::
+
+    L(X, \gamma) = \begin{bmatrix} A'XA - X + C'C & A'XB + C'D \\
+                  B'XA + D'C & B'XB + D'D - \gamma^2 I \end{bmatrix} \prec 0,
+    \qquad X \succ 0
+
+is *verified* in floating point (:func:`kyp_lmi_check`): the largest computed eigenvalue of
+``L`` plus a bound on the rounding error made in forming ``L`` (Higham's ``gamma_n`` bounds,
+doubled for second-order terms, in the Frobenius norm) plus the backward error of the symmetric
+eigensolver must be negative, and likewise for ``-X``. ``X > 0`` with the top-left block of
+``L`` negative definite is a Lyapunov certificate that ``A`` is Schur stable; then for
+``|z| = 1`` and ``x = (zI - A)^{-1} B u``, ``[x; u]* L [x; u] < 0`` reads
+``|G(z) u|^2 < gamma^2 |u|^2``. The candidate ``X`` is the stabilising solution of the
+discrete Riccati equation of a slightly perturbed problem (:func:`_riccati_X`, no optimisation
+solver); when that candidate does not verify (nearly all-pass or non-minimal systems make the
+Riccati equation ill-conditioned) a maximum-margin ``X`` is computed by an SDP (cvxpy + Clarabel).
+Either way only the verification counts, so neither Riccati nor solver error can break the
+certificate. The bracket is widened (the gap doubled) until a certificate verifies; if that
+needs more than ``rtol``, :class:`~robust_oco_cert.NumericalError` says which ``rtol`` works.
+
+``lower`` is the largest ``sigma_max(G(e^{jw}))`` over the frequencies that were evaluated (a
+grid refined around the poles, then the two-step Bruinsma-Steinbuch iteration on the
+symplectic pencil, then a local Brent search), reduced by a first-order rounding-error estimate
+``8 (n + m + p) u kappa`` (``kappa`` the computed condition number of ``e^{jw} I - A``). It is a
+lower bound up to that estimate (not an interval-arithmetic enclosure); every certificate of
+this package uses only ``upper``.
+
+References
+----------
+.. [1] N. A. Bruinsma, M. Steinbuch, "A fast algorithm to compute the H-infinity norm of a
+   transfer function matrix", Systems & Control Letters 14(4), 1990.
+   doi:10.1016/0167-6911(90)90049-Z
+.. [2] S. Boyd, L. El Ghaoui, E. Feron, V. Balakrishnan, *Linear Matrix Inequalities in System
+   and Control Theory*, SIAM, 1994 (bounded-real lemma). doi:10.1137/1.9781611970777
+.. [3] N. J. Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed., SIAM, 2002.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.optimize import minimize_scalar
+
+from ._validation import as_matrix, check_positive
+from .exceptions import InputError, NumericalError
+from .norms import UNIT_ROUNDOFF
+from .systems import DiscreteSystem, as_system
+
+__all__ = [
+    "HinfBound",
+    "KYPCheck",
+    "hinf_norm",
+    "kyp_lmi_check",
+    "frequency_response_sigma",
+    "unimodular_frequencies",
+    "control_hinf_norm",
+]
+
+#: Number of points of the uniform part of the initial frequency grid on ``[0, pi]``.
+_GRID_POINTS = 512
+#: Eigenvalues of the symplectic pencil with ``| |z| - 1 | <`` this are taken as unimodular.
+_UNIMODULAR_TOL = 1e-6
+#: Relative step of the Bruinsma-Steinbuch iteration (``gamma = (1 + 2 tol) * lower``).
+_BS_TOL = 1e-12
+#: Largest number of attempts at widening the gap of the Riccati certificate.
+_MAX_CERT_ATTEMPTS = 40
+
+
+def _gamma(n: int) -> float:
+    """Higham's ``gamma_n = n u / (1 - n u)``."""
+    nu = n * UNIT_ROUNDOFF
+    return nu / (1.0 - nu)
+
+
+@dataclass(frozen=True, eq=False)
+class KYPCheck:
+    """Solver-free check of a matrix inequality ``L < 0`` formed in floating point.
+
+    Attributes
+    ----------
+    max_eigenvalue : float
+        Largest eigenvalue of the computed ``L``.
+    error_bound : float
+        Bound on ``||L_computed - L_exact||_2`` plus the eigensolver's backward error.
+    x_min_eigenvalue : float
+        Smallest eigenvalue of the computed ``X``.
+    x_error_bound : float
+        Eigensolver backward-error bound for ``X``.
+    """
+
+    max_eigenvalue: float
+    error_bound: float
+    x_min_eigenvalue: float
+    x_error_bound: float
+
+    @property
+    def lmi_certified(self) -> bool:
+        """``L_exact < 0``: ``max_eigenvalue + error_bound < 0``."""
+        return self.max_eigenvalue + self.error_bound < 0.0
+
+    @property
+    def x_positive(self) -> bool:
+        """``X_exact > 0``: ``x_min_eigenvalue - x_error_bound > 0``."""
+        return self.x_min_eigenvalue - self.x_error_bound > 0.0
+
+    @property
+    def certified(self) -> bool:
+        """Both inequalities hold (certified, see :func:`kyp_lmi_check`)."""
+        return self.lmi_certified and self.x_positive
+
+    @property
+    def margin(self) -> float:
+        """Verified margin ``-(max_eigenvalue + error_bound)`` (positive when certified)."""
+        return -(self.max_eigenvalue + self.error_bound)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready values."""
+        return {
+            "max_eigenvalue": self.max_eigenvalue, "error_bound": self.error_bound,
+            "x_min_eigenvalue": self.x_min_eigenvalue, "x_error_bound": self.x_error_bound,
+            "lmi_certified": self.lmi_certified, "x_positive": self.x_positive,
+        }
+
+
+def kyp_lmi_check(
+    A: Any, B: Any, C: Any, D: Any, X: Any, out_weight: Any, in_weight: Any
+) -> KYPCheck:
+    """Verify ``L = [A B]' X [A B] + [C D]' Wo [C D] - blkdiag(X, Wi) < 0`` and ``X > 0``.
+
+    ``Wo`` (``p x p``) and ``Wi`` (``m x m``) are symmetric weights (diagonal in this package).
+    With ``Wo = I`` and ``Wi = gamma^2 I`` it is the bounded-real inequality of the module
+    docstring; with ``Wo = Lambda``, ``Wi = S^{-1} Lambda S^{-1}`` it is the scaled small-gain
+    inequality of :mod:`robust_oco_cert.l2cert`.
+
+    The matrix is formed in floating point as ``Z' (X Z) + W' (Wo W) - blkdiag(X, Wi)`` with
+    ``Z = [A B]``, ``W = [C D]`` and symmetrised. Its exact value differs from the computed one by
+    at most ``E = 2 gamma_{2k+4} (|Z|' |X| |Z| + |W|' |Wo| |W| + |blkdiag(X, Wi)|)`` entrywise
+    (``k = max(n, p)``; two products, two sums, the symmetrisation; doubled for second-order
+    terms), so ``lambda_max(L_exact) <= lambda_max(L_computed) + ||E||_F``; the symmetric
+    eigensolver adds at most ``10 N u ||L||_F`` (``N`` the order of ``L``).
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices (``n x n``, ``n x m``, ``p x n``, ``p x m``).
+    X : array_like, shape (n, n)
+        Candidate certificate (symmetrised before use).
+    out_weight, in_weight : array_like
+        ``Wo`` (``p x p``) and ``Wi`` (``m x m``).
+
+    Returns
+    -------
+    KYPCheck
+
+    Examples
+    --------
+    >>> chk = kyp_lmi_check([[0.5]], [[1.0]], [[1.0]], [[0.0]], [[2.0]], [[1.0]], [[4.1]])
+    >>> chk.certified   # ||1/(z - 0.5)||_inf = 2 < sqrt(4.1)
+    True
+    """
+    A_ = as_matrix(A, "A")
+    n = A_.shape[0]
+    B_ = as_matrix(B, "B", shape=(n, None))
+    m = B_.shape[1]
+    C_ = as_matrix(C, "C", shape=(None, n))
+    p = C_.shape[0]
+    D_ = as_matrix(D, "D", shape=(p, m))
+    X_ = as_matrix(X, "X", shape=(n, n))
+    X_ = 0.5 * (X_ + X_.T)
+    Wo = as_matrix(out_weight, "out_weight", shape=(p, p))
+    Wi = as_matrix(in_weight, "in_weight", shape=(m, m))
+    Z = np.hstack([A_, B_])
+    W = np.hstack([C_, D_])
+    blk = sla.block_diag(X_, Wi)
+    L = Z.T @ (X_ @ Z) + W.T @ (Wo @ W) - blk
+    L = 0.5 * (L + L.T)
+    absZ, absW = np.abs(Z), np.abs(W)
+    E = absZ.T @ (np.abs(X_) @ absZ) + absW.T @ (np.abs(Wo) @ absW) + np.abs(blk)
+    k = max(n, p, 1)
+    err = 2.0 * _gamma(2 * k + 4) * float(np.linalg.norm(E, "fro"))
+    N = n + m
+    err += 10.0 * N * UNIT_ROUNDOFF * float(np.linalg.norm(L, "fro"))
+    lmax = float(np.linalg.eigvalsh(L)[-1])
+    if n:
+        xmin = float(np.linalg.eigvalsh(X_)[0])
+        xerr = 10.0 * n * UNIT_ROUNDOFF * float(np.linalg.norm(X_, "fro"))
+    else:
+        xmin, xerr = math.inf, 0.0
+    return KYPCheck(max_eigenvalue=lmax, error_bound=err, x_min_eigenvalue=xmin, x_error_bound=xerr)
+
+
+@dataclass(frozen=True, eq=False)
+class HinfBound:
+    """Certified bracket of the H-infinity norm of a stable discrete LTI system.
+
+    Attributes
+    ----------
+    lower, upper : float
+        ``lower <= ||G||_inf <= upper``; ``upper`` is certified (module docstring), ``lower`` is
+        an evaluated ``sigma_max`` reduced by a rounding-error estimate.
+    peak_frequency : float
+        Frequency ``w`` in ``[0, pi]`` (rad/sample) at which ``lower`` was attained.
+    method : str
+        How the bounds were obtained.
+    system : DiscreteSystem
+        The system the bounds are for.
+    certificate : ndarray, shape (n, n)
+        The matrix ``X`` of the verified bounded-real inequality at ``gamma = upper``
+        (empty for a static gain, whose norm is ``sigma_max(D)``).
+    check : KYPCheck or None
+        The verification of ``X`` (``None`` for a static gain).
+    rtol : float
+        Requested relative gap; ``upper - lower <= rtol * upper`` holds.
+    evaluations : int
+        Number of frequency-response evaluations.
+    """
+
+    lower: float
+    upper: float
+    peak_frequency: float
+    method: str
+    system: DiscreteSystem
+    certificate: np.ndarray
+    check: KYPCheck | None
+    rtol: float
+    evaluations: int
+
+    @property
+    def gap(self) -> float:
+        """Width ``upper - lower`` of the bracket."""
+        return self.upper - self.lower
+
+    def verify(self) -> bool:
+        """Recompute the bounded-real check of :attr:`certificate` at ``upper`` (no solver).
+
+        For a static gain the bound is re-derived from the singular values of ``D``.
+        """
+        G = self.system
+        if G.nstates == 0 or self.check is None:
+            s = float(np.linalg.norm(G.D, 2)) if G.D.size else 0.0
+            return s * (1.0 + _static_rel_err(G)) <= self.upper
+        g2 = _gamma_squared_below(self.upper)
+        chk = kyp_lmi_check(
+            G.A, G.B, G.C, G.D, self.certificate, np.eye(G.noutputs), g2 * np.eye(G.ninputs)
+        )
+        return chk.certified
+
+    def __repr__(self) -> str:
+        return (
+            f"HinfBound(lower={self.lower:.10g}, upper={self.upper:.10g}, "
+            f"peak_frequency={self.peak_frequency:.6g}, gap={self.gap:.3g})"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (the certificate matrix as nested lists)."""
+        return {
+            "lower": self.lower, "upper": self.upper, "peak_frequency": self.peak_frequency,
+            "method": self.method, "rtol": self.rtol, "evaluations": self.evaluations,
+            "certificate": self.certificate.tolist(),
+            "check": None if self.check is None else self.check.to_dict(),
+        }
+
+
+def _static_rel_err(G: DiscreteSystem) -> float:
+    return 10.0 * (G.noutputs + G.ninputs + 1) * UNIT_ROUNDOFF
+
+
+def _gamma_squared_below(upper: float) -> float:
+    """Return ``fl(upper^2)`` rounded down by two ulps, so that ``sqrt(g2) <= upper``.
+
+    Hence ``||G|| < sqrt(g2)`` implies ``||G|| < upper``.
+    """
+    g2 = upper * upper
+    return float(np.nextafter(np.nextafter(g2, 0.0), 0.0))
+
+
+def frequency_response_sigma(sys: Any, omegas: Any) -> np.ndarray:
+    """Largest singular value of ``G(e^{jw})`` at each frequency ``w`` (rad/sample).
+
+    Parameters
+    ----------
+    sys : system-like
+        Anything :func:`~robust_oco_cert.systems.as_system` accepts.
+    omegas : array_like
+        Frequencies in rad/sample.
+
+    Returns
+    -------
+    ndarray
+        ``sigma_max(G(e^{jw}))`` for each ``w`` (``inf`` where ``e^{jw}`` is a pole).
+
+    Examples
+    --------
+    >>> float(frequency_response_sigma(([[0.5]], [[1.0]], [[1.0]], [[0.0]]), [0.0])[0])
+    2.0
+    """
+    G = as_system(sys)
+    w = np.atleast_1d(np.asarray(omegas, dtype=float))
+    return _sigma(G, w)[0]
+
+
+def _sigma(G: DiscreteSystem, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``sigma_max(G(e^{jw}))`` and the computed ``kappa(e^{jw} I - A)`` for each ``w``."""
+    n = G.nstates
+    if n == 0:
+        s = np.linalg.norm(G.D, 2) if G.D.size else 0.0
+        return np.full(w.shape, float(s)), np.ones(w.shape)
+    z = np.exp(1j * w)
+    Mz = z[:, None, None] * np.eye(n)[None] - G.A[None]
+    with np.errstate(all="ignore"):
+        try:
+            Xz = np.linalg.solve(Mz, np.broadcast_to(G.B.astype(complex), (w.size, n, G.ninputs)))
+        except np.linalg.LinAlgError:  # a pole on the grid: evaluate one by one
+            out, kap = np.empty(w.shape), np.empty(w.shape)
+            for i in range(w.size):
+                out[i], kap[i] = _sigma(G, w[i : i + 1])
+            return out, kap
+        Hz = G.C[None] @ Xz + G.D[None]
+        s = np.linalg.svd(Hz, compute_uv=False)[:, 0]
+        kap = np.linalg.cond(Mz)
+    s = np.where(np.isfinite(s), s, np.inf)
+    return s, np.where(np.isfinite(kap), kap, np.inf)
+
+
+def _initial_grid(G: DiscreteSystem) -> np.ndarray:
+    """Uniform grid, a logarithmic grid near ``w = 0`` and points around every pole angle."""
+    w = [np.linspace(0.0, np.pi, _GRID_POINTS), np.geomspace(1e-6, 1e-1, 60)]
+    if G.nstates:
+        lam = np.linalg.eigvals(G.A)
+        theta = np.abs(np.angle(lam))
+        damp = np.maximum(1.0 - np.abs(lam), 1e-8)
+        offs = np.array([-3.0, -1.0, -0.3, 0.0, 0.3, 1.0, 3.0])
+        w.append((theta[:, None] + damp[:, None] * offs[None]).ravel())
+    out = np.concatenate(w)
+    return np.unique(np.clip(out, 0.0, np.pi))
+
+
+def _symplectic_pencil(G: DiscreteSystem, gamma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Deflated ``2n x 2n`` symplectic pencil ``(H, J)`` of ``gamma^2 I - G~ G``.
+
+    As in scipy's ``solve_discrete_are``: ``gamma`` is a singular value of ``G(e^{jw})`` iff
+    ``e^{jw}`` is one of its generalized eigenvalues (for ``A`` without eigenvalues on the unit
+    circle).
+    """
+    A, B, C, D = G.A, G.B, G.C, G.D
+    n, m = B.shape
+    Q, S, R = C.T @ C, C.T @ D, D.T @ D - gamma**2 * np.eye(m)
+    H = np.zeros((2 * n + m, 2 * n + m))
+    H[:n, :n], H[:n, 2 * n:] = A, B
+    H[n:2 * n, :n], H[n:2 * n, n:2 * n], H[n:2 * n, 2 * n:] = -Q, np.eye(n), -S
+    H[2 * n:, :n], H[2 * n:, 2 * n:] = S.T, R
+    J = np.zeros_like(H)
+    J[:n, :n], J[n:2 * n, n:2 * n], J[2 * n:, n:2 * n] = np.eye(n), A.T, -B.T
+    q, _ = np.linalg.qr(H[:, -m:], mode="complete")
+    return q[:, m:].T @ H[:, : 2 * n], q[:, m:].T @ J[:, : 2 * n]
+
+
+def unimodular_frequencies(sys: Any, gamma: float) -> np.ndarray:
+    """Frequencies ``w`` in ``[0, pi]`` at which ``gamma`` is a singular value of ``G(e^{jw})``.
+
+    Computed from the unimodular generalized eigenvalues of the deflated symplectic pencil
+    (tolerance ``| |z| - 1 | < 1e-6``). This is the classical (uncertified) bisection test:
+    no such frequency means ``gamma`` is above the H-infinity norm, but it is numerically fragile
+    near the norm; :func:`hinf_norm` only uses it to locate peaks.
+
+    Examples
+    --------
+    >>> w = unimodular_frequencies(([[0.5]], [[1.0]], [[1.0]], [[0.0]]), 1.0)
+    >>> bool(abs(w[0] - np.arccos(0.25)) < 1e-9)   # |e^{jw} - 0.5| = 1 <=> cos w = 1/4
+    True
+    """
+    G = as_system(sys)
+    check_positive(gamma, "gamma")
+    if G.nstates == 0:
+        return np.zeros(0)
+    H, J = _symplectic_pencil(G, float(gamma))
+    with np.errstate(all="ignore"):
+        z = sla.eigvals(H, J)
+    z = z[np.isfinite(z)]
+    z = z[np.abs(np.abs(z) - 1.0) < _UNIMODULAR_TOL]
+    return np.unique(np.abs(np.angle(z)))
+
+
+class _Peak:
+    """Running maximum of ``sigma_max(G(e^{jw}))`` over the evaluated frequencies."""
+
+    def __init__(self, G: DiscreteSystem) -> None:
+        self.G, self.best, self.w, self.kappa, self.count = G, -1.0, 0.0, 1.0, 0
+
+    def eval(self, w: np.ndarray) -> np.ndarray:
+        s, kap = _sigma(self.G, np.atleast_1d(w))
+        self.count += s.size
+        finite = np.isfinite(s)
+        if np.any(finite):
+            i = int(np.argmax(np.where(finite, s, -1.0)))
+            if s[i] > self.best:
+                self.best, self.w, self.kappa = float(s[i]), float(w[i]), float(kap[i])
+        return s
+
+    def lower(self) -> float:
+        G = self.G
+        rel = 8.0 * (G.nstates + G.ninputs + G.noutputs) * UNIT_ROUNDOFF * self.kappa
+        return max(self.best * (1.0 - rel), 0.0)
+
+
+def _search_peak(G: DiscreteSystem) -> _Peak:
+    pk = _Peak(G)
+    pk.eval(_initial_grid(G))
+    for _ in range(30):  # Bruinsma-Steinbuch two-step iteration
+        gam = pk.best * (1.0 + 2.0 * _BS_TOL)
+        if gam <= 0.0:
+            break
+        ws = unimodular_frequencies(G, gam)
+        if ws.size == 0:
+            break
+        cand = np.concatenate([ws, 0.5 * (ws[:-1] + ws[1:])]) if ws.size > 1 else ws
+        before = pk.best
+        pk.eval(cand)
+        if pk.best <= before * (1.0 + _BS_TOL):
+            break
+    # local refinement around the best point
+    h = np.pi / _GRID_POINTS
+    lo, hi = max(pk.w - h, 0.0), min(pk.w + h, np.pi)
+    if hi > lo:
+        minimize_scalar(
+            lambda x: -float(pk.eval(np.array([x]))[0]), bounds=(lo, hi), method="bounded",
+            options={"xatol": 1e-12},
+        )
+    return pk
+
+
+def _riccati_X(G: DiscreteSystem, gamma_p: float, eps: float) -> np.ndarray | None:
+    """Bounded-real Riccati solution of ``[G; sqrt(eps) (zI-A)^{-1}B]`` at ``gamma_p``.
+
+    The stabilising solution, or ``None`` if scipy finds none.
+
+    If it exists, ``L(X, gamma) <= -blkdiag(eps I, (gamma^2 - gamma_p^2) I) < 0`` for every
+    ``gamma > gamma_p`` in exact arithmetic (the Schur complement of the perturbed ``L`` at
+    ``gamma_p`` vanishes and its lower-right block is negative definite).
+    """
+    A, B, C, D = G.A, G.B, G.C, G.D
+    n, m = B.shape
+    Q = C.T @ C + eps * np.eye(n)
+    S = C.T @ D
+    R = D.T @ D - gamma_p**2 * np.eye(m)
+    try:
+        with np.errstate(all="ignore"):
+            X = sla.solve_discrete_are(A, B, Q, R, s=S)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    if not np.all(np.isfinite(X)):
+        return None
+    return 0.5 * (X + X.T)
+
+
+def _sdp_X(G: DiscreteSystem, gamma: float) -> np.ndarray | None:
+    """Maximum-margin ``X`` of the bounded-real LMI at ``gamma`` by an SDP (cvxpy + Clarabel).
+
+    Fallback when the Riccati candidate does not verify (nearly all-pass or non-minimal
+    systems make that Riccati equation ill-conditioned); the SDP's answer is only a candidate,
+    checked by :func:`kyp_lmi_check` like the Riccati one.
+    """
+    import cvxpy as cp
+
+    A, B, C, D = G.A, G.B, G.C, G.D
+    n, m = B.shape
+    X = cp.Variable((n, n), symmetric=True)
+    t = cp.Variable()
+    Z, W = np.hstack([A, B]), np.hstack([C, D])
+    L = Z.T @ X @ Z + W.T @ W - cp.bmat(
+        [[X, np.zeros((n, m))], [np.zeros((m, n)), gamma**2 * np.eye(m)]]
+    )
+    L = 0.5 * (L + L.T)
+    prob = cp.Problem(cp.Maximize(t), [L + t * np.eye(n + m) << 0, X >> t * np.eye(n)])
+    try:
+        with warnings.catch_warnings():  # an inaccurate answer is simply not verified below
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+    except cp.error.SolverError:
+        return None
+    if X.value is None or t.value is None or not t.value > 0:
+        return None
+    Xv = np.asarray(X.value, dtype=float)
+    return 0.5 * (Xv + Xv.T)
+
+
+def hinf_norm(sys: Any, *, rtol: float = 1e-6) -> HinfBound:
+    """Certified bracket of the H-infinity norm (induced l2 gain) of a stable discrete system.
+
+    Parameters
+    ----------
+    sys : system-like
+        Anything :func:`~robust_oco_cert.systems.as_system` accepts; must be Schur stable.
+    rtol : float, optional
+        Target relative gap: ``upper - lower <= rtol * upper``.
+
+    Returns
+    -------
+    HinfBound
+        ``lower`` from evaluated frequencies, ``upper`` from a verified bounded-real inequality
+        (module docstring says exactly what is certified).
+
+    Raises
+    ------
+    UnstableSystemError
+        If ``rho(A) >= 1 - 1e-12``: the H-infinity norm is not the induced l2 gain (infinite).
+    NumericalError
+        If no bounded-real certificate could be verified within the relative gap ``rtol``
+        (the message says which gap could be certified).
+
+    Examples
+    --------
+    >>> hb = hinf_norm(([[0.9]], [[0.1]], [[1.0]], [[0.0]]))   # 0.1/(z - 0.9): peak 1 at w = 0
+    >>> hb.lower <= 1.0 <= hb.upper and hb.gap <= 1e-6
+    True
+    """
+    G = as_system(sys)
+    rtol = check_positive(rtol, "rtol")
+    if rtol >= 1:
+        raise InputError(f"rtol must be in (0, 1); found {rtol!r}")
+    if G.nstates == 0 or not np.any(G.B) or not np.any(G.C):
+        return _static_bound(G, rtol)
+    G.check_stable()
+    pk = _search_peak(G)
+    lb = pk.lower()
+    # size of the state response, for the perturbation eps of the Riccati equation
+    Gx = DiscreteSystem(G.A, G.B, np.eye(G.nstates), np.zeros((G.nstates, G.ninputs)))
+    hx = float(np.max(_sigma(Gx, _initial_grid(G))[0]))
+    scale = max(lb, float(np.linalg.norm(G.D, 2)), np.finfo(float).tiny)
+    gap = max(0.25 * rtol, 64.0 * UNIT_ROUNDOFF) * scale
+    for _ in range(_MAX_CERT_ATTEMPTS):
+        gamma = lb + gap
+        gamma_p = lb + 0.5 * gap
+        eps = (gamma_p**2 - lb**2) / (4.0 * max(hx, 1e-300) ** 2)
+        g2 = _gamma_squared_below(gamma)
+        for how in ("Riccati", "SDP"):
+            X = _riccati_X(G, gamma_p, eps) if how == "Riccati" else _sdp_X(G, gamma)
+            if X is None:
+                continue
+            chk = kyp_lmi_check(
+                G.A, G.B, G.C, G.D, X, np.eye(G.noutputs), g2 * np.eye(G.ninputs)
+            )
+            if chk.certified:
+                if gamma - lb > rtol * gamma:
+                    raise NumericalError(
+                        f"the H-infinity norm could only be certified with a relative gap of "
+                        f"{(gamma - lb) / gamma:.3g} > rtol = {rtol:g} (lower {lb:.10g}, upper "
+                        f"{gamma:.10g}); use rtol >= {2 * (gamma - lb) / gamma:.2g}"
+                    )
+                return HinfBound(
+                    lower=lb, upper=gamma, peak_frequency=pk.w,
+                    method="frequency grid + Bruinsma-Steinbuch peak search; upper: verified "
+                           f"bounded-real inequality ({how} certificate)",
+                    system=G, certificate=_ro(X), check=chk, rtol=rtol, evaluations=pk.count,
+                )
+        gap *= 2.0
+    raise NumericalError(
+        f"no bounded-real certificate could be verified up to gamma = {lb + gap:.6g} "
+        f"(lower bound {lb:.10g}); the system may be too ill-conditioned"
+    )
+
+
+def _ro(arr: np.ndarray) -> np.ndarray:
+    out = np.array(arr, dtype=float, copy=True)
+    out.setflags(write=False)
+    return out
+
+
+def _static_bound(G: DiscreteSystem, rtol: float) -> HinfBound:
+    s = float(np.linalg.norm(G.D, 2)) if G.D.size else 0.0
+    rel = _static_rel_err(G)
+    return HinfBound(
+        lower=s * (1.0 - rel), upper=s * (1.0 + rel), peak_frequency=0.0,
+        method="static gain: largest singular value of D", system=G,
+        certificate=_ro(np.zeros((0, 0))), check=None, rtol=rtol, evaluations=1,
+    )
+
+
+def control_hinf_norm(sys: Any, *, tol: float = 1e-10) -> float:
+    """H-infinity norm by python-control's ``system_norm(p="inf")``, as an independent check.
+
+    python-control 0.10 (without slycot) rejects discrete systems with a pole at ``z = 0`` and
+    mis-sizes its Hamiltonian when ``D`` is not square. This wrapper pads ``G`` with zero rows or
+    columns (the norm is unchanged) and, when ``A`` has an eigenvalue near 0, passes the
+    continuous-time system of the inverse bilinear transform ``z = (1 + s/2)/(1 - s/2)``
+    instead, whose H-infinity norm is the same (the unit circle maps onto the imaginary axis).
+    The result is python-control's bisection value, not a certified bound.
+
+    Parameters
+    ----------
+    sys : system-like
+        Stable discrete system.
+    tol : float, optional
+        Relative tolerance passed to ``control.system_norm``.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> round(control_hinf_norm(([[0.9]], [[0.1]], [[1.0]], [[0.0]])), 6)
+    1.0
+    """
+    import control
+
+    G = as_system(sys)
+    G.check_stable()
+    p, m = G.noutputs, G.ninputs
+    k = max(p, m)
+    B = np.hstack([G.B, np.zeros((G.nstates, k - m))])
+    C = np.vstack([G.C, np.zeros((k - p, G.nstates))])
+    D = np.zeros((k, k))
+    D[:p, :m] = G.D
+    if G.nstates == 0:
+        return float(np.linalg.norm(D, 2))
+    A = G.A
+    if np.any(np.isclose(np.linalg.eigvals(A), 0.0)):
+        n = A.shape[0]
+        inv = np.linalg.inv(A + np.eye(n))
+        sys_ct = control.ss(2 * (A - np.eye(n)) @ inv, 2 * inv @ B, 2 * C @ inv,
+                            D - C @ inv @ B)
+        return float(control.system_norm(sys_ct, p="inf", tol=tol))
+    return float(control.system_norm(control.ss(A, B, C, D, True), p="inf", tol=tol))

@@ -1,0 +1,225 @@
+"""Tests of the certified H-infinity norm (robust_oco_cert.hinf)."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from robust_oco_cert import lai_seiler
+from robust_oco_cert.exceptions import InputError, NumericalError, UnstableSystemError
+from robust_oco_cert.hinf import (
+    HinfBound,
+    control_hinf_norm,
+    frequency_response_sigma,
+    hinf_norm,
+    kyp_lmi_check,
+    unimodular_frequencies,
+)
+from robust_oco_cert.systems import DiscreteSystem
+
+#: Agreement with python-control required by the issue.
+CONTROL_RTOL = 1e-6
+#: Default requested gap of hinf_norm.
+RTOL = 1e-6
+#: Relative accuracy of python-control's bisection value (tol=1e-10) used as a reference.
+REF_SLACK = 1e-9
+#: Gap certifiable on the lightly damped resonance below.
+LIGHT_RTOL = 1e-5
+#: Points of the dense check grid.
+DENSE = 20_001
+
+
+def first_order(a: float, cb: float) -> DiscreteSystem:
+    return DiscreteSystem([[a]], [[1.0]], [[cb]], [[0.0]])
+
+
+def random_stable(rng: np.random.Generator, n: int, m: int, p: int, radius: float,
+                  feedthrough: bool) -> DiscreteSystem:
+    A = rng.normal(size=(n, n))
+    A *= radius / max(abs(np.linalg.eigvals(A)))
+    D = rng.normal(size=(p, m)) if feedthrough else np.zeros((p, m))
+    return DiscreteSystem(A, rng.normal(size=(n, m)), rng.normal(size=(p, n)), D)
+
+
+def assert_bracket(hb: HinfBound, truth: float, rtol: float = RTOL, slack: float = 1e-12) -> None:
+    # a certificate must be safe: never below the truth (slack: accuracy of the reference)
+    assert hb.upper >= truth * (1 - slack)
+    assert hb.lower <= truth * (1 + slack)
+    assert hb.upper - hb.lower <= rtol * hb.upper
+
+
+# ------------------------------------------------------------------------- closed forms
+
+
+@pytest.mark.parametrize("a, cb", [(0.9, 0.1), (0.5, 1.0), (-0.7, 2.0), (0.99, -0.3)])
+def test_first_order_closed_form(a, cb):
+    # |cb / (e^{jw} - a)| peaks at w = 0 (a > 0) or w = pi (a < 0): |cb| / (1 - |a|)
+    hb = hinf_norm(first_order(a, cb))
+    assert_bracket(hb, abs(cb) / (1 - abs(a)))
+    assert hb.peak_frequency == pytest.approx(0.0 if a > 0 else np.pi, abs=1e-6)
+    assert hb.verify()
+
+
+def test_paper_G_is_exactly_one():
+    # SPEC section 3: 0.1/(z - 0.9) has l1 norm 1 and, with a positive pole, H-inf norm 1
+    assert_bracket(hinf_norm(([[0.9]], [[0.1]], [[1.0]], [[0.0]])), 1.0)
+
+
+def test_paper_F_reference_value():
+    # SPEC section 3: ||F||_inf ~= 4.974 (F(z) = (0.1185 z + 0.1145)/(z^2 - 1.672 z + 0.9048))
+    hb = hinf_norm(lai_seiler().F)
+    assert hb.lower == pytest.approx(4.974, abs=5e-4)
+    ref = control_hinf_norm(lai_seiler().F)
+    assert abs(ref - hb.lower) <= CONTROL_RTOL * ref
+    assert_bracket(hb, ref, rtol=RTOL, slack=REF_SLACK)
+
+
+def test_static_gain_is_largest_singular_value():
+    D = np.array([[1.0, 2.0], [0.0, -1.0], [3.0, 0.5]])
+    hb = hinf_norm(D)
+    s = np.linalg.svd(D, compute_uv=False)[0]
+    assert hb.lower <= s <= hb.upper and hb.gap < 1e-13 * s
+    assert hb.certificate.shape == (0, 0) and hb.check is None and hb.verify()
+
+
+def test_zero_input_matrix_is_static():
+    hb = hinf_norm(DiscreteSystem([[0.5]], [[0.0]], [[1.0]], [[0.25]]))
+    assert hb.lower <= 0.25 <= hb.upper
+
+
+# ------------------------------------------------------------------- independent checks
+
+
+def test_random_systems_against_python_control_and_dense_grid():
+    rng = np.random.default_rng(7)
+    w = np.linspace(0, np.pi, DENSE)
+    for _ in range(25):
+        n, m, p = (int(v) for v in rng.integers(1, 6, 3))
+        G = random_stable(rng, n, m, p, float(rng.uniform(0.2, 0.995)), bool(rng.integers(2)))
+        hb = hinf_norm(G)
+        ref = control_hinf_norm(G)
+        assert abs(ref - hb.lower) <= CONTROL_RTOL * ref
+        assert hb.lower <= ref * (1 + 1e-9) and ref <= hb.upper * (1 + 1e-9)
+        assert float(frequency_response_sigma(G, w).max()) <= hb.upper
+        assert hb.check is not None and hb.check.certified and hb.verify()
+
+
+def test_lightly_damped_resonance():
+    # poles 0.9999 e^{+-j 0.3}: a peak of width ~1e-4 that a uniform grid would miss
+    r, th = 0.9999, 0.3
+    A = np.array([[2 * r * np.cos(th), -r * r], [1.0, 0.0]])
+    G = DiscreteSystem(A, [[1.0], [0.0]], [[0.0, 1.0]], [[0.0]])
+    hb = hinf_norm(G, rtol=LIGHT_RTOL)  # peak ~1.7e4 of width 1e-4: 1e-6 is not certifiable
+    ref = control_hinf_norm(G)
+    assert abs(ref - hb.lower) <= CONTROL_RTOL * ref
+    assert_bracket(hb, ref, rtol=LIGHT_RTOL, slack=REF_SLACK)
+    with pytest.raises(NumericalError, match="use rtol >="):
+        hinf_norm(G, rtol=1e-6)
+    coarse = frequency_response_sigma(G, np.linspace(0, np.pi, 512)).max()
+    assert coarse < 0.5 * hb.lower  # the peak search found what the grid did not
+
+
+def test_pole_at_origin_and_non_square_feedthrough():
+    # P11 of the paper example has the estimator's pole at z = 0 and a 2 x 2 D; a 3 x 2 system
+    P11 = lai_seiler().lft().P11
+    hb = hinf_norm(P11)
+    assert abs(control_hinf_norm(P11) - hb.lower) <= CONTROL_RTOL * hb.lower
+    G = DiscreteSystem(np.diag([0.0, 0.5]), np.ones((2, 2)), np.ones((3, 2)), np.ones((3, 2)))
+    hb = hinf_norm(G)
+    assert abs(control_hinf_norm(G) - hb.lower) <= CONTROL_RTOL * hb.lower
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    a=st.floats(-0.98, 0.98), b=st.floats(-0.98, 0.98), g=st.floats(0.1, 10.0),
+    d=st.floats(-2.0, 2.0),
+)
+def test_second_order_bracket_contains_dense_grid_max(a, b, g, d):
+    # G = g / ((z - a)(z - b)) + d: the certified upper bound dominates every grid value
+    A = np.array([[a, 1.0], [0.0, b]])
+    G = DiscreteSystem(A, [[0.0], [g]], [[1.0, 0.0]], [[d]])
+    hb = hinf_norm(G)
+    w = np.linspace(0, np.pi, 4001)
+    assert frequency_response_sigma(G, w).max() <= hb.upper
+    assert hb.upper - hb.lower <= RTOL * hb.upper
+
+
+# ------------------------------------------------------------------------ certificate
+
+
+def test_certificate_is_a_lyapunov_and_bounded_real_certificate():
+    G = DiscreteSystem([[0.5, 0.2], [0.0, -0.3]], [[1.0], [1.0]], [[1.0, 1.0]], [[0.1]])
+    hb = hinf_norm(G)
+    X = hb.certificate
+    assert np.all(np.linalg.eigvalsh(X) > 0)
+    L = (np.hstack([G.A, G.B]).T @ X @ np.hstack([G.A, G.B])
+         + np.hstack([G.C, G.D]).T @ np.hstack([G.C, G.D])
+         - np.block([[X, np.zeros((2, 1))], [np.zeros((1, 2)), hb.upper**2 * np.eye(1)]]))
+    assert np.linalg.eigvalsh(L).max() < 0
+
+
+def test_verify_rejects_a_too_small_upper_bound():
+    hb = hinf_norm(lai_seiler().F)
+    forged = dataclasses.replace(hb, upper=hb.lower * (1 - 1e-3))
+    assert not forged.verify()
+
+
+def test_kyp_lmi_check_closed_form():
+    # ||1/(z - 0.5)||_inf = 2; X = 4/3 solves the Riccati equation at gamma^2 = 4.1
+    ok = kyp_lmi_check([[0.5]], [[1.0]], [[1.0]], [[0.0]], [[2.0]], [[1.0]], [[4.1]])
+    assert ok.certified and ok.margin > 0
+    bad = kyp_lmi_check([[0.5]], [[1.0]], [[1.0]], [[0.0]], [[2.0]], [[1.0]], [[3.9]])
+    assert not bad.lmi_certified
+    neg = kyp_lmi_check([[0.5]], [[1.0]], [[1.0]], [[0.0]], [[-1.0]], [[1.0]], [[4.1]])
+    assert not neg.x_positive and not neg.certified
+
+
+def test_kyp_lmi_check_shapes():
+    with pytest.raises(InputError, match="X has the wrong number of rows; expected 1 instead of 2"):
+        kyp_lmi_check([[0.5]], [[1.0]], [[1.0]], [[0.0]], np.eye(2), [[1.0]], [[1.0]])
+
+
+def test_unimodular_frequencies_closed_form():
+    # |e^{jw} - 0.5|^2 = 1.25 - cos w = 1  <=>  cos w = 0.25
+    w = unimodular_frequencies(first_order(0.5, 1.0), 1.0)
+    np.testing.assert_allclose(w, [np.arccos(0.25)], atol=1e-9)
+    assert unimodular_frequencies(first_order(0.5, 1.0), 2.5).size == 0
+
+
+def test_to_dict_and_repr():
+    hb = hinf_norm(first_order(0.5, 1.0))
+    d = hb.to_dict()
+    assert d["upper"] == hb.upper and d["check"]["lmi_certified"]
+    assert "HinfBound(lower=" in repr(hb)
+
+
+# ------------------------------------------------------------------------ error paths
+
+
+def test_unstable_system_raises():
+    with pytest.raises(UnstableSystemError, match="not stable: eigenvalue 1.1"):
+        hinf_norm(first_order(1.1, 1.0))
+    with pytest.raises(UnstableSystemError, match="not stable"):
+        hinf_norm(first_order(1.0, 1.0))  # marginally stable: no finite l2 gain
+
+
+@pytest.mark.parametrize("rtol", [0.0, -1.0, 1.0, float("nan")])
+def test_bad_rtol_raises(rtol):
+    with pytest.raises(InputError, match="rtol"):
+        hinf_norm(first_order(0.5, 1.0), rtol=rtol)
+
+
+def test_bad_gamma_raises():
+    with pytest.raises(InputError, match="gamma must be positive"):
+        unimodular_frequencies(first_order(0.5, 1.0), 0.0)
+
+
+def test_control_wrapper_warns_nothing_for_stable_systems():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert control_hinf_norm(first_order(0.5, 1.0)) == pytest.approx(2.0, rel=1e-8)
