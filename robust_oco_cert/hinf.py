@@ -319,17 +319,20 @@ def _sigma(G: DiscreteSystem, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``sigma_max(G(e^{jw}))`` and the computed ``kappa(e^{jw} I - A)`` for each ``w``."""
     n = G.nstates
     if n == 0:
-        s = np.linalg.norm(G.D, 2) if G.D.size else 0.0
-        return np.full(w.shape, float(s)), np.ones(w.shape)
+        s0 = float(np.linalg.norm(G.D, 2)) if G.D.size else 0.0
+        return np.full(w.shape, s0), np.ones(w.shape)
     z = np.exp(1j * w)
     Mz = z[:, None, None] * np.eye(n)[None] - G.A[None]
     with np.errstate(all="ignore"):
         try:
             Xz = np.linalg.solve(Mz, np.broadcast_to(G.B.astype(complex), (w.size, n, G.ninputs)))
         except np.linalg.LinAlgError:  # a pole on the grid: evaluate one by one
+            if w.size == 1:
+                return np.full(1, np.inf), np.full(1, np.inf)
             out, kap = np.empty(w.shape), np.empty(w.shape)
             for i in range(w.size):
-                out[i], kap[i] = _sigma(G, w[i : i + 1])
+                si, ki = _sigma(G, w[i : i + 1])
+                out[i], kap[i] = si[0], ki[0]
             return out, kap
         Hz = G.C[None] @ Xz + G.D[None]
         s = np.linalg.svd(Hz, compute_uv=False)[:, 0]

@@ -223,3 +223,8 @@ def test_control_wrapper_warns_nothing_for_stable_systems():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert control_hinf_norm(first_order(0.5, 1.0)) == pytest.approx(2.0, rel=1e-8)
+
+
+def test_frequency_response_at_a_pole_is_inf():
+    s = frequency_response_sigma(first_order(1.0, 1.0), [0.0, np.pi])
+    assert np.isinf(s[0]) and s[1] == pytest.approx(0.5)
