@@ -53,6 +53,8 @@ __all__ = [
     "induced_inf_norm",
     "project_linf_ball",
     "project_rows_l1",
+    "project_spectral_ball",
+    "spectral_norm",
 ]
 
 #: Clarabel settings for ``method="cvxpy"``, tighter than Clarabel's defaults (1e-8). The data
@@ -315,4 +317,80 @@ def project_linf_ball(M: Any, beta: float, *, method: str = "exact") -> np.ndarr
         out = _project_radial(V, beta)
     else:
         out = _project_cvxpy(V, beta)
+    return _from_stacked(out, arr.shape)
+
+
+def spectral_norm(M: Any) -> float:
+    """Spectral norm ``‖M‖_2`` (largest singular value) of the stacked FIR gain.
+
+    Parameters
+    ----------
+    M : array_like
+        Stacked ``(nu, nx*H)`` or per-lag ``(H, nu, nx)`` gain (see :func:`induced_inf_norm`).
+
+    Returns
+    -------
+    float
+        ``σ_max([M^[0] … M^[H-1]])``; ``0.0`` for an empty gain.
+
+    Examples
+    --------
+    >>> spectral_norm([[3.0, 4.0]])
+    5.0
+    """
+    arr = _to_stacked(_as_gain(M))
+    if arr.size == 0:
+        return 0.0
+    return float(np.linalg.norm(arr, 2))
+
+
+def project_spectral_ball(M: Any, beta: float) -> np.ndarray:
+    """Frobenius-nearest point of ``{M : ‖M‖_2 ≤ β}`` (SVD clipping) for the ℓ2 certificate.
+
+    The ℓ2 version of the small-gain certificate (:func:`robust_oco_cert.l2cert.max_beta_l2`)
+    bounds ``‖M_LTV‖_{2→2} ≤ sqrt(H) · sup_t ‖M_t‖_2``, so the OCO constraint is the spectral-norm
+    ball of radius ``β_step = β_2 / sqrt(H)`` on the stacked gain. With ``M = U diag(σ) Vᵀ`` the
+    projection is ``U diag(min(σ, β)) Vᵀ`` (the ball is unitarily invariant; the nearest point in
+    Frobenius norm clips the singular values).
+
+    Parameters
+    ----------
+    M : array_like
+        Stacked ``(nu, nx*H)`` or per-lag ``(H, nu, nx)`` gain; the norm is that of the stacked
+        matrix (all lags together).
+    beta : float
+        Radius ``β ≥ 0``; ``inf`` returns a copy, ``0`` zeros.
+
+    Returns
+    -------
+    numpy.ndarray
+        A new array of the shape of ``M``; points inside the ball are returned unchanged. The
+        result's spectral norm may exceed ``β`` by a few units in the last place.
+
+    Raises
+    ------
+    InputError
+        If ``M`` is not finite or ``beta`` is negative or NaN.
+    DimensionError
+        If ``M`` is neither 2-D nor 3-D.
+
+    Examples
+    --------
+    >>> project_spectral_ball([[3.0, 4.0]], 1.0)
+    array([[0.6, 0.8]])
+    >>> project_spectral_ball(np.diag([2.0, 0.5]), 1.0)
+    array([[1. , 0. ],
+           [0. , 0.5]])
+    """
+    arr = _as_gain(M)
+    beta = check_nonnegative(beta, "beta", allow_inf=True)
+    if math.isinf(beta) or arr.size == 0:
+        return arr.copy()
+    if beta == 0.0:
+        return np.zeros_like(arr)
+    V = _to_stacked(arr)
+    U, sig, Wt = np.linalg.svd(V, full_matrices=False)
+    if sig[0] <= beta:
+        return arr.copy()
+    out = (U * np.minimum(sig, beta)) @ Wt
     return _from_stacked(out, arr.shape)

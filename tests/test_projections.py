@@ -287,3 +287,64 @@ def test_cvxpy_inaccurate_status_raises(monkeypatch):
     V = np.random.default_rng(5).normal(size=(3, 4))
     with pytest.raises(SolverError, match="status 'user_limit'"):
         project_linf_ball(V, 0.5, method="cvxpy")
+
+
+# ------------------------------------------------------------ spectral-norm ball (l2 certificate)
+
+#: Relative accuracy of the SVD-clipped projection.
+SPECTRAL_RTOL = 1e-12
+
+
+def test_spectral_projection_clips_singular_values():
+    rng = np.random.default_rng(11)
+    for shape in [(1, 1), (1, 5), (3, 2), (2, 8)]:
+        V = rng.normal(size=shape) * 3.0
+        beta = 0.5 * projections.spectral_norm(V)
+        P = projections.project_spectral_ball(V, beta)
+        s_in = np.linalg.svd(V, compute_uv=False)
+        s_out = np.linalg.svd(P, compute_uv=False)
+        np.testing.assert_allclose(s_out, np.minimum(s_in, beta), rtol=SPECTRAL_RTOL)
+        assert projections.spectral_norm(P) <= beta * (1 + SPECTRAL_RTOL)
+
+
+def test_spectral_projection_is_nearest_point():
+    # the nearest point beats any other point of the ball (random feasible competitors)
+    rng = np.random.default_rng(12)
+    V = rng.normal(size=(3, 4)) * 2.0
+    beta = 1.0
+    P = projections.project_spectral_ball(V, beta)
+    d = np.linalg.norm(V - P)
+    for _ in range(200):
+        Q = rng.normal(size=(3, 4))
+        Q *= rng.uniform(0, beta) / np.linalg.norm(Q, 2)
+        assert np.linalg.norm(V - Q) >= d - 1e-12
+
+
+def test_spectral_projection_inside_ball_and_special_radii():
+    V = np.array([[0.3, -0.4]])
+    np.testing.assert_array_equal(projections.project_spectral_ball(V, 1.0), V)
+    np.testing.assert_array_equal(projections.project_spectral_ball(V, np.inf), V)
+    np.testing.assert_array_equal(projections.project_spectral_ball(V, 0.0), np.zeros_like(V))
+
+
+def test_spectral_projection_per_lag_form_uses_stacked_norm():
+    rng = np.random.default_rng(13)
+    M = rng.normal(size=(3, 2, 2))  # H = 3, nu = 2, nx = 2
+    P = projections.project_spectral_ball(M, 0.5)
+    stacked = P.transpose(1, 0, 2).reshape(2, 6)
+    assert np.linalg.norm(stacked, 2) == pytest.approx(0.5, rel=SPECTRAL_RTOL)
+    assert P.shape == M.shape
+
+
+def test_spectral_projection_scalar_case_is_a_clip():
+    # nu = nx*H = 1: the spectral and the induced inf-norm balls coincide
+    for v in (-3.0, 0.2, 5.0):
+        np.testing.assert_allclose(projections.project_spectral_ball([[v]], 1.0),
+                                   project_linf_ball([[v]], 1.0))
+
+
+def test_spectral_projection_bad_input():
+    with pytest.raises(InputError, match="beta must be nonnegative"):
+        projections.project_spectral_ball([[1.0]], -1.0)
+    with pytest.raises(DimensionError, match="M must be the stacked FIR gain"):
+        projections.project_spectral_ball([1.0, 2.0], 1.0)
