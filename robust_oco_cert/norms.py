@@ -163,12 +163,16 @@ def _stein_doubling(At: np.ndarray, Q: np.ndarray, floor: float) -> np.ndarray |
     return None
 
 
-def _verified_stein(At: np.ndarray, Qc: np.ndarray) -> np.ndarray | None:
-    """Return ``W`` with ``W - At' W At - Qc >= 0`` verified, or ``None`` if it cannot be.
+def _verified_stein(At: np.ndarray, Qc: np.ndarray, q_err: float = 0.0) -> np.ndarray | None:
+    """Return ``W >= 0`` with ``W - At' W At - Q >= 0`` verified, or ``None`` if it cannot be.
 
-    ``W`` solves the Stein equation with ``Qc + mu I`` (squared Smith iteration); the matrix
-    inequality is then checked by the smallest eigenvalue of the computed residual against a
-    bound on its rounding error, so no property of the solver is relied upon.
+    ``Q`` is any symmetric matrix with ``||Q - Qc||_2 <= q_err`` (``Qc`` is the computed
+    ``C'C``, ``q_err`` bounds its rounding error). ``W`` solves the Stein equation with
+    ``Qc + mu I`` (squared Smith iteration); the matrix inequality is then checked by the
+    smallest eigenvalue of the computed residual against a bound on its rounding error, so no
+    property of the solver is relied upon. ``W >= 0`` is checked as well: together with
+    ``W - At' W At > 0`` it proves ``At`` Schur (Lyapunov), which the telescoping argument behind
+    the tail bound needs and which the floating-point ``rho(A)`` alone does not certify.
     """
     n = At.shape[0]
     scale = max(float(np.linalg.norm(Qc, 2)), np.finfo(float).tiny)
@@ -184,8 +188,11 @@ def _verified_stein(At: np.ndarray, Qc: np.ndarray) -> np.ndarray | None:
         # rounding in forming S (Higham's gamma for the two products and two subtractions),
         # plus the backward error of the symmetric eigensolver
         err = _gamma(2 * n + 4) * (float(np.linalg.norm(W, "fro")) * (1.0 + absA_f2) + qc_f)
-        err += 10 * n * UNIT_ROUNDOFF * float(np.linalg.norm(S, "fro"))
-        if float(np.linalg.eigvalsh(S)[0]) > 2.0 * err:
+        err += 10 * n * UNIT_ROUNDOFF * float(np.linalg.norm(S, "fro")) + q_err
+        if float(np.linalg.eigvalsh(S)[0]) <= 2.0 * err:
+            continue
+        w_err = 10 * n * UNIT_ROUNDOFF * float(np.linalg.norm(W, "fro"))
+        if float(np.linalg.eigvalsh(W)[0]) > 2.0 * w_err:
             return W
     return None
 
@@ -198,19 +205,24 @@ class _TailBounder:
         self.common: list[np.ndarray] = []
         self.rows: list[list[np.ndarray]] = []
         CtC = C.T @ C
+        # |fl(C'C) - C'C| <= gamma_p |C|'|C| entrywise, whose 2-norm is <= gamma_p ||C||_F^2
+        ctc_err = _inflate(_gamma(C.shape[0]) * float(np.sum(C * C)))
         for f in _RADIUS_FRACTIONS:
             r = rho + f * (1.0 - rho)
             if not rho < r < 1.0:
                 continue
             At = A / r
-            W = _verified_stein(At, CtC)
+            W = _verified_stein(At, CtC, ctc_err)
             if W is None:
                 continue
             row_ws: list[np.ndarray] = []
             if per_row:
                 for i in range(C.shape[0]):
                     ci = C[i : i + 1, :]
-                    Wi = _verified_stein(At, ci.T @ ci) if np.any(ci) else np.zeros_like(W)
+                    # outer product: one rounded multiplication per entry
+                    ci_err = _inflate(UNIT_ROUNDOFF * float(np.sum(ci * ci)))
+                    Wi = (_verified_stein(At, ci.T @ ci, ci_err) if np.any(ci)
+                          else np.zeros_like(W))
                     row_ws.append(W if Wi is None else Wi)
             self.radii.append(r)
             self.common.append(W)
@@ -357,8 +369,11 @@ def linf_induced_norm(
         k += L
         tailb = bounder.tail(X)
         margin = _rounding_margin(A, C, S_X, acc, v, k + 1)
-        lower_e = np.maximum(acc + absD - margin, 0.0)
-        upper_e = acc + absD + tailb + margin
+        # round the entrywise sums outward: the additions of |D|, the tail and the margin are
+        # rounded too, and when |D| dominates that rounding is not covered by ``margin``
+        s = acc + absD
+        lower_e = np.maximum(s - margin - _gamma(4) * (s + margin), 0.0)
+        upper_e = _inflate(s + tailb + margin, 6)
         lo, up = _row_max(lower_e, nu, down=True), _row_max(upper_e, nu, down=False)
         if up - lo <= rtol * up:
             return _finish(lower_e, upper_e, tailb, margin, k + 1, rho, rtol, nu)
