@@ -178,7 +178,7 @@ def _verified_stein(At: np.ndarray, Qc: np.ndarray, q_err: float = 0.0) -> np.nd
     scale = max(float(np.linalg.norm(Qc, 2)), np.finfo(float).tiny)
     absA_f2 = float(np.linalg.norm(At, "fro")) ** 2
     qc_f = float(np.linalg.norm(Qc, "fro"))
-    for mu_rel in (1e-10, 1e-7, 1e-4):
+    for mu_rel in (1e-10, 1e-7, 1e-4, 1e-2, 1.0):
         mu = mu_rel * scale
         W = _stein_doubling(At, Qc + mu * np.eye(n), 0.1 * mu)
         if W is None:
@@ -229,8 +229,11 @@ class _TailBounder:
             self.rows.append(row_ws)
         if not self.radii:
             raise NumericalError(
-                "could not verify a Lyapunov (Stein) inequality for any trial radius; the "
-                f"system (rho = {rho:.16g}) is too close to instability for a certified tail bound"
+                "could not verify a Lyapunov (Stein) inequality in floating point for any trial "
+                f"radius r in (rho, 1), rho = {rho:.16g}: A is too close to instability or too "
+                "non-normal (e.g. a defective eigenvalue near the unit circle) for the certified "
+                "tail bound; a better conditioned realization (e.g. a block-diagonalizing "
+                "similarity transform of the states) may help"
             )
         self.ny = C.shape[0]
         self.per_row = per_row
@@ -334,9 +337,10 @@ def linf_induced_norm(
     rtol = check_positive(rtol, "rtol")
     if rtol >= 1:
         raise InputError(f"rtol must be in (0, 1); found {rtol!r}")
-    if int(max_horizon) < 1:
+    horizon_value = check_positive(max_horizon, "max_horizon")
+    if horizon_value != int(horizon_value):
         raise InputError(f"max_horizon must be a positive integer; found {max_horizon!r}")
-    max_horizon = int(max_horizon)
+    max_horizon = int(horizon_value)
     check_options(tail, "tail", ("common", "per_row"))
     A, B, C, D = G.A, G.B, G.C, G.D
     nx, nu, ny = G.nstates, G.ninputs, G.noutputs
@@ -345,6 +349,7 @@ def linf_induced_norm(
         return _finish(absD, absD, np.zeros_like(absD), np.zeros_like(absD), 1, 0.0, rtol, nu)
     G.check_stable()
     rho = G.spectral_radius
+    A, B, C = _balance(A, B, C)
     bounder = _TailBounder(A, C, rho, per_row=(tail == "per_row"))
     v = bounder.state_gain()
 
@@ -364,8 +369,9 @@ def linf_induced_norm(
             np.matmul(A, buf[step], out=buf[step + 1])
         X = buf[L].copy()
         buf = buf[:L]
-        acc += np.abs(np.matmul(C, buf)).sum(axis=0)
-        S_X += np.abs(buf).sum(axis=0)
+        CX = np.matmul(C, buf)
+        acc += np.abs(CX, out=CX).sum(axis=0)
+        S_X += np.abs(buf, out=buf).sum(axis=0)  # in place: buf is not needed any more
         k += L
         tailb = bounder.tail(X)
         margin = _rounding_margin(A, C, S_X, acc, v, k + 1)
@@ -387,13 +393,41 @@ def linf_induced_norm(
             )
         if k + 1 >= max_horizon:
             excess = (up - lo) / max(rtol * up, np.finfo(float).tiny)
-            needed = k + 1 + math.ceil(math.log(max(excess, 1.0)) / -decay)
+            # the gap decays like rho^k; a factor 4 of headroom covers the slower decay of
+            # the tail bound and the growth of the margin, so that the advice is sufficient
+            needed = k + 1 + math.ceil(math.log(4.0 * max(excess, 1.0)) / -decay)
             raise HorizonError(
                 f"certified gap {up - lo:.3g} > rtol*upper = {rtol * up:.3g} at the largest "
                 f"horizon {k + 1} (max_horizon); rho(A) = {rho:.12g}, horizon needed is about "
                 f"{needed}: raise max_horizon or rtol"
             )
         chunk = min(k, _MAX_CHUNK_ELEMENTS // (nx * nu) + 1)  # doubling, bounded memory
+
+
+def _balance(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(T^-1 A T, T^-1 B, C T)`` for the diagonal balancing ``T`` of ``A`` (LAPACK ``gebal``).
+
+    ``T`` has power-of-two entries, so the transformation is exact (checked by undoing it); the
+    Markov parameters, hence every ``N_ij``, are unchanged. Balancing makes badly scaled and
+    strongly non-normal ``A`` far better conditioned for the Stein verification. If the scaling
+    is not exact (under/overflow) the original matrices are returned.
+    """
+    from scipy.linalg import matrix_balance
+
+    t = np.diag(matrix_balance(A, permute=False)[1]).copy()
+    if not np.all(np.frexp(t)[0] == 0.5) or np.all(t == 1.0):
+        return A, B, C
+    Ab = (A / t[:, None]) * t[None, :]
+    Bb = B / t[:, None]
+    Cb = C * t[None, :]
+    exact = (
+        np.array_equal((Ab * t[:, None]) / t[None, :], A)
+        and np.array_equal(Bb * t[:, None], B)
+        and np.array_equal(Cb / t[None, :], C)
+    )
+    return (Ab, Bb, Cb) if exact else (A, B, C)
 
 
 def _row_max(E: np.ndarray, nu: int, *, down: bool) -> float:
