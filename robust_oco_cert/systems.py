@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_finite_array, as_matrix, check_positive
+from ._validation import as_finite_array, as_matrix, check_nonnegative, check_positive
 from .exceptions import ContinuousTimeError, DimensionError, InputError, UnstableSystemError
 
 __all__ = [
@@ -70,13 +70,15 @@ class DiscreteSystem:
         p, m = D.shape
         A = as_finite_array(self.A, "A")
         n = 0 if A.size == 0 else (1 if A.ndim == 0 else A.shape[0])
-        A = A.reshape(n, n) if A.ndim < 2 else A
+        A = A.reshape(n, n) if A.ndim < 2 and A.size == n * n else A
         if A.ndim != 2 or A.shape[0] != A.shape[1]:
             raise DimensionError(f"A must be square; found shape {A.shape}")
         B = _reshape_block(self.B, "B", n, m)
         C = _reshape_block(self.C, "C", p, n)
         dt = self.dt
-        if dt is None or dt is False or (not isinstance(dt, bool) and float(dt) == 0.0):
+        if dt is None or dt is False or (
+            not isinstance(dt, bool) and check_nonnegative(dt, "dt") == 0.0
+        ):
             raise ContinuousTimeError(f"dt={dt!r} denotes a continuous-time system; {_CT_HINT}")
         if not isinstance(dt, bool):
             dt = check_positive(dt, "dt")
@@ -194,9 +196,14 @@ def as_system(obj: Any, name: str = "system", *, dt: float | bool | None = None)
         num, den = (as_finite_array(v, f"{name} transfer-function coefficients") for v in obj)
         if np.ndim(num) > 1:
             raise DimensionError(f"{name}: (num, den) must describe a SISO transfer function")
-        num_deg = len(np.trim_zeros(np.atleast_1d(num), "f"))
-        if num_deg > len(np.trim_zeros(np.atleast_1d(den), "f")):
+        # leading zeros are dropped here: scipy warns (BadCoefficients) on a padded numerator
+        num, den = (np.trim_zeros(np.atleast_1d(v), "f") for v in (num, den))
+        if den.size == 0:
+            raise InputError(f"{name}: the denominator of (num, den) is identically zero")
+        if num.size > den.size:
             raise InputError(f"{name}: transfer function is improper (deg num > deg den)")
+        if num.size == 0:  # the zero transfer function: all Markov parameters vanish
+            return as_system(0.0, name, dt=tdt)
         A, B, C, D = tf2ss(num, den)
         return DiscreteSystem(A, B, C, D, tdt)
     if isinstance(obj, int | float | list | np.ndarray | np.number) and not isinstance(obj, bool):
@@ -217,7 +224,13 @@ def _from_control(obj: Any, name: str) -> DiscreteSystem:
     dt = obj.dt
     if dt is None or (not isinstance(dt, bool) and dt == 0) or dt is False:
         raise ContinuousTimeError(f"{name} is continuous-time (dt={dt!r}); {_CT_HINT}")
-    ss = obj if isinstance(obj, control.StateSpace) else control.ss(obj)
+    try:
+        ss = obj if isinstance(obj, control.StateSpace) else control.ss(obj)
+    except control.ControlMIMONotImplemented as exc:
+        raise InputError(
+            f"{name}: python-control cannot convert this MIMO transfer function to state space "
+            "without slycot; pass a StateSpace or (A, B, C, D) instead"
+        ) from exc
     return DiscreteSystem(ss.A, ss.B, ss.C, ss.D, dt)
 
 
@@ -270,6 +283,8 @@ def series(first: Any, second: Any) -> DiscreteSystem:
         raise DimensionError(
             f"series: second system has {G2.ninputs} inputs but first has {G1.noutputs} outputs"
         )
+    if not isinstance(G1.dt, bool) and not isinstance(G2.dt, bool) and G1.dt != G2.dt:
+        raise InputError(f"series: sampling times differ (first dt={G1.dt}, second dt={G2.dt})")
     n1, n2 = G1.nstates, G2.nstates
     A = np.block([[G1.A, np.zeros((n1, n2))], [G2.B @ G1.C, G2.A]])
     B = np.vstack([G1.B, G2.B @ G1.D])
