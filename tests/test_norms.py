@@ -1,0 +1,516 @@
+"""Tests of robust_oco_cert.norms: certified induced l-inf norms (SPEC section 3).
+
+Every certificate test checks that the bracket is SAFE (``lower <= truth <= upper``) against a
+truth that does not come from the code under test: exact closed forms (``fractions.Fraction``),
+an mpmath computation, or the extended-precision long-horizon sum of
+``reference_cases.long_horizon_truth``. Reference values and their sources live in
+``tests/reference_cases.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from fractions import Fraction
+
+import control
+import mpmath
+import numpy as np
+import pytest
+import scipy.signal
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from reference_cases import (
+    PAPER_F,
+    PAPER_F_NORM,
+    PAPER_G,
+    ReferenceCase,
+    delay_cases,
+    first_order_cases,
+    long_horizon_truth,
+    paper_F_norm_mpmath,
+    row_max_case,
+    static_gain_cases,
+)
+
+from robust_oco_cert import (
+    ContinuousTimeError,
+    DimensionError,
+    HorizonError,
+    InputError,
+    NormBound,
+    NumericalError,
+    UnstableSystemError,
+    as_system,
+    impulse_response,
+    linf_induced_norm,
+)
+
+#: Default relative gap asked of the certificate.
+RTOL = 1e-9
+#: Relative width the independent long-horizon truth must have to be a meaningful referee.
+TRUTH_WIDTH = 1e-13
+#: Hypothesis budget for the property test (each example sums up to ~5e4 Markov parameters).
+PROPERTY_EXAMPLES = 25
+
+
+def _assert_contains_exact(nb: NormBound, case: ReferenceCase) -> None:
+    """Exact rational comparison of the bracket with the reference (no tolerance at all)."""
+    assert Fraction(nb.lower) <= case.norm <= Fraction(nb.upper), (nb, float(case.norm))
+    for i, row in enumerate(case.N):
+        for j, exact in enumerate(row):
+            assert Fraction(nb.entrywise_lower[i, j]) <= exact, (i, j)
+            assert exact <= Fraction(nb.entrywise_upper[i, j]), (i, j)
+
+
+def _assert_gap(nb: NormBound, rtol: float) -> None:
+    assert nb.upper - nb.lower <= rtol * nb.upper, (nb.gap, rtol * nb.upper)
+
+
+def _certify(sys: object, rtol: float = RTOL, **options: object) -> NormBound:
+    """Certify at ``rtol``; if the fp margin alone is too big, retry at the rtol the message names.
+
+    The retry must succeed: the message promises that rtol is achievable.
+    """
+    try:
+        return linf_induced_norm(sys, rtol=rtol, **options)
+    except NumericalError as exc:
+        match = re.search(r"use rtol >= ([0-9.eE+-]+)", str(exc))
+        if match is None:
+            raise
+        achievable = float(match.group(1))
+        assert achievable > rtol
+        return linf_induced_norm(sys, rtol=achievable, **options)
+
+
+# --------------------------------------------------------------------------- reference values
+
+
+@pytest.mark.parametrize("case", first_order_cases(), ids=lambda c: c.name)
+def test_first_order_closed_form(case: ReferenceCase) -> None:
+    # source: closed form |d| + |cb|/(1-|a|) (reference_cases.first_order_cases)
+    nb = linf_induced_norm(case.system, rtol=RTOL)
+    _assert_contains_exact(nb, case)
+    _assert_gap(nb, RTOL)
+
+
+@pytest.mark.parametrize(
+    "realization",
+    [PAPER_G, ([0.1], [1.0, -0.9]), control.tf([0.1], [1.0, -0.9], True)],
+    ids=["(A,B)=(0.9,0.1)", "(num,den)", "control.tf"],
+)
+def test_paper_G_has_norm_one(realization: object) -> None:
+    # source: SPEC section 3, ||0.1/(z-0.9)||_1 = 1 exactly for the decimal coefficients; for the
+    # float coefficients the exact value is fl(0.1)/(1 - fl(0.9)) = 1 + 2.8e-16 (closed form)
+    nb = linf_induced_norm(realization, rtol=RTOL)
+    exact_float_system = Fraction(0.1) / (1 - Fraction(0.9))
+    assert Fraction(nb.lower) <= exact_float_system <= Fraction(nb.upper)
+    assert nb.lower <= 1.0 <= nb.upper
+    _assert_gap(nb, RTOL)
+
+
+@pytest.fixture(scope="module")
+def paper_F_truth() -> tuple[object, object]:
+    return paper_F_norm_mpmath(50)
+
+
+def test_paper_F_reference_value_is_reproducible(paper_F_truth: tuple[object, object]) -> None:
+    # source: SPEC section 3 quotes 6.3273234...; recomputed independently in mpmath
+    lo, hi = paper_F_truth
+    with mpmath.workdps(50):
+        assert hi - lo < mpmath.mpf(10) ** -40
+        assert abs(lo - mpmath.mpf(PAPER_F_NORM)) < mpmath.mpf(10) ** -20
+    assert PAPER_F_NORM.startswith("6.3273234")
+
+
+@pytest.mark.parametrize(
+    "realization",
+    [
+        PAPER_F,
+        control.tf(*PAPER_F, True),
+        scipy.signal.dlti(*PAPER_F, dt=1.0),
+        control.ss(control.tf(*PAPER_F, True)),
+    ],
+    ids=["(num,den)", "control.tf", "scipy.dlti", "control.ss"],
+)
+def test_paper_F(realization: object, paper_F_truth: tuple[object, object]) -> None:
+    lo, hi = paper_F_truth
+    nb = linf_induced_norm(realization, rtol=RTOL)
+    with mpmath.workdps(50):
+        assert mpmath.mpf(nb.lower) <= lo and hi <= mpmath.mpf(nb.upper), nb
+    _assert_gap(nb, RTOL)
+
+
+@pytest.mark.parametrize("case", delay_cases(), ids=lambda c: c.name)
+def test_pure_delay(case: ReferenceCase) -> None:
+    # source: definition, z^-k has exactly one non-zero Markov parameter
+    nb = linf_induced_norm(case.system, rtol=RTOL)
+    _assert_contains_exact(nb, case)
+    _assert_gap(nb, RTOL)
+    assert nb.spectral_radius == 0.0  # nilpotent shift register
+    assert nb.tail_bound.max() < 1e-300  # A^N B = 0 exactly: nothing left
+
+
+def test_pure_delay_from_transfer_function() -> None:
+    # source: definition, z^-3 = 1/z^3
+    nb = linf_induced_norm(([1.0], [1.0, 0.0, 0.0, 0.0]), rtol=RTOL)
+    assert Fraction(nb.lower) <= 1 <= Fraction(nb.upper)
+    _assert_gap(nb, RTOL)
+
+
+@pytest.mark.parametrize("case", static_gain_cases(), ids=lambda c: c.name)
+def test_static_gain(case: ReferenceCase) -> None:
+    # source: definition, N = |D|
+    nb = linf_induced_norm(case.system, rtol=RTOL)
+    _assert_contains_exact(nb, case)
+    assert nb.horizon == 1
+    np.testing.assert_array_equal(nb.tail_bound, 0.0)
+    np.testing.assert_array_equal(nb.entrywise_upper, np.abs(case.D))
+
+
+def test_static_gain_uses_rows_not_columns() -> None:
+    # D = [[1, -2], [3, 0.5]]: max row sum 3.5, max column sum 4 (definition)
+    nb = linf_induced_norm(np.array([[1.0, -2.0], [3.0, 0.5]]))
+    assert nb.contains(3.5)
+    assert not nb.contains(4.0)
+    assert nb.argmax_row == 1
+
+
+def test_mimo_row_max_not_column_max() -> None:
+    # source: closed form per channel (reference_cases.row_max_case): N = [[1, 3], [3.5, 0.25]]
+    case = row_max_case()
+    assert case.norm == 4 and case.column_norm == Fraction(9, 2)
+    nb = linf_induced_norm(case.system, rtol=RTOL)
+    _assert_contains_exact(nb, case)
+    assert not nb.contains(4.5)
+    assert nb.argmax_row == 0
+    # the transposed system has N transposed: now the row max is 4.5
+    A, B, C, D = case.system
+    nbt = linf_induced_norm((A.T, C.T, B.T, D.T), rtol=RTOL)
+    assert nbt.contains(4.5) and not nbt.contains(4.0)
+    np.testing.assert_allclose(nbt.entrywise_upper, nb.entrywise_upper.T, rtol=1e-8)
+
+
+@pytest.mark.parametrize("tail", ["common", "per_row"])
+def test_tail_modes_are_both_safe(tail: str) -> None:
+    case = row_max_case()
+    nb = linf_induced_norm(case.system, rtol=RTOL, tail=tail)
+    _assert_contains_exact(nb, case)
+    _assert_gap(nb, RTOL)
+
+
+def test_feedthrough_dominated_entries_are_rounded_outward() -> None:
+    # D = 1 and a Markov tail far below one ulp of 1: fl(1 + tail) = 1, so an entrywise bound
+    # that is not rounded outward falls below / above the truth (closed form 1 + 2b).
+    # Regression test: entrywise_upper was 1.0 < 1 + 2e-17, entrywise_lower 1+2^-52 > 1+0.6*2^-52.
+    for b in (1e-17, 0.6 * 2.0**-53):
+        nb = linf_induced_norm(([[0.5]], [[b]], [[1.0]], [[1.0]]))
+        exact = 1 + 2 * Fraction(b)
+        assert Fraction(nb.entrywise_lower[0, 0]) <= exact <= Fraction(nb.entrywise_upper[0, 0])
+        assert Fraction(nb.lower) <= exact <= Fraction(nb.upper)
+
+
+def test_badly_scaled_states_are_certified() -> None:
+    # A benign system (rho = 0.5) in badly scaled coordinates: states 2^(-5 i). The Markov
+    # parameters, hence the norm, do not depend on the coordinates (similarity invariance).
+    # Regression test: the Stein verification used to fail ("too close to instability").
+    n = 6
+    A0 = 0.5 * np.eye(n) + 10.0 * np.eye(n, k=1)  # Jordan-like, large off-diagonal
+    B0, C0 = np.ones((n, 1)), np.ones((1, n))
+    truth = long_horizon_truth(A0, B0, C0, np.zeros((1, 1)))
+    nb = linf_induced_norm((A0, B0, C0, np.zeros((1, 1))), rtol=RTOL)
+    assert nb.lower <= truth.norm_hi and truth.norm_lo <= nb.upper
+    t = 2.0 ** (-5 * np.arange(n))
+    scaled = (A0 * t[None, :] / t[:, None], B0 / t[:, None], C0 * t[None, :], np.zeros((1, 1)))
+    nbs = linf_induced_norm(scaled, rtol=RTOL)
+    assert nbs.lower <= truth.norm_hi and truth.norm_lo <= nbs.upper
+    _assert_gap(nbs, RTOL)
+
+
+def test_defective_eigenvalue_near_unit_circle_is_a_clear_error() -> None:
+    # Known limitation: a 3x3 Jordan block at 0.999 makes the Stein solution so ill-conditioned
+    # (||W|| ~ 1e14 ||C'C||) that no Lyapunov inequality can be verified in float64.
+    A = 0.999 * np.eye(3) + np.eye(3, k=1)
+    with pytest.raises(NumericalError, match=r"non-normal .* better conditioned realization"):
+        linf_induced_norm((A, np.ones((3, 1)), np.ones((1, 3)), np.zeros((1, 1))))
+
+
+# --------------------------------------------------------------------------- property test
+
+
+@st.composite
+def stable_systems(draw: st.DrawFn) -> tuple[np.ndarray, ...]:
+    """Random stable systems: dense, upper triangular with large off-diagonals, Jordan blocks,
+    lightly damped rotations; spectral radius up to 0.999."""
+    kind = draw(st.sampled_from(["dense", "upper", "jordan", "rotation"]))
+    n = draw(st.integers(1, 5))
+    m = draw(st.integers(1, 3))
+    p = draw(st.integers(1, 3))
+    rho = draw(st.sampled_from([0.0, 0.3, 0.9, 0.99, 0.999]) | st.floats(0.05, 0.999))
+    offdiag = draw(st.sampled_from([0.5, 3.0, 10.0]))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    if kind == "dense":
+        A = rng.standard_normal((n, n))
+        A *= rho / max(float(np.max(np.abs(np.linalg.eigvals(A)))), 1e-300)
+    elif kind == "upper":  # non-normal: distinct eigenvalues, large off-diagonal entries
+        d = rho * rng.uniform(-1.0, 1.0, n)
+        d[0] = rho
+        A = np.diag(d) + np.triu(offdiag * rng.standard_normal((n, n)), 1)
+    elif kind == "jordan":  # a defective eigenvalue (size <= 3, rho <= 0.99; see limitation)
+        k = min(n, 3)
+        lam = min(rho, 0.99)
+        A = np.zeros((n, n))
+        A[:k, :k] = lam * np.eye(k) + offdiag * np.eye(k, k=1)
+        A[k:, k:] = np.diag(lam * rng.uniform(-1.0, 1.0, n - k))
+    else:  # lightly damped oscillatory pairs in non-orthogonal coordinates
+        A = np.zeros((n, n))
+        for i in range(0, n - 1, 2):
+            th = rng.uniform(0.05, 3.0)
+            A[i : i + 2, i : i + 2] = rho * np.array(
+                [[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]]
+            )
+        if n % 2:
+            A[-1, -1] = -rho
+        T = np.eye(n) + np.triu(rng.standard_normal((n, n)), 1)
+        A = T @ A @ np.linalg.inv(T)
+    B = rng.standard_normal((n, m))
+    C = rng.standard_normal((p, n))
+    D = rng.standard_normal((p, m)) * draw(st.sampled_from([0.0, 1.0]))
+    return A, B, C, D
+
+
+@settings(max_examples=PROPERTY_EXAMPLES, deadline=None)
+@given(stable_systems())
+def test_property_bracket_contains_long_horizon_truth(system: tuple[np.ndarray, ...]) -> None:
+    truth = long_horizon_truth(*system)
+    nb = _certify(system)
+    # lower <= truth <= upper, entrywise and for the norm (truth is a bracket [lo, hi] itself:
+    # these checks can only fail if the certificate is wrong)
+    assert nb.lower <= truth.norm_hi, (nb, truth.norm_hi)
+    assert truth.norm_lo <= nb.upper, (nb, truth.norm_lo)
+    assert np.all(nb.entrywise_lower <= truth.hi)
+    assert np.all(truth.lo <= nb.entrywise_upper)
+    _assert_gap(nb, nb.rtol)
+    # the referee is sharp enough to have caught an error of the size of the gap
+    assert truth.norm_hi - truth.norm_lo <= TRUTH_WIDTH * max(truth.norm_hi, 1e-300)
+
+
+def test_long_horizon_truth_matches_exact_references() -> None:
+    # validates the referee itself against closed forms (reference_cases sources)
+    for case in first_order_cases() + delay_cases() + static_gain_cases() + [row_max_case()]:
+        truth = long_horizon_truth(*case.system)
+        for i, row in enumerate(case.N):
+            for j, exact in enumerate(row):
+                assert Fraction(truth.lo[i, j]) <= exact <= Fraction(truth.hi[i, j]), case.name
+
+
+def test_long_horizon_truth_matches_mpmath_for_paper_F(
+    paper_F_truth: tuple[object, object],
+) -> None:
+    G = as_system(PAPER_F)
+    truth = long_horizon_truth(G.A, G.B, G.C, G.D)
+    lo, hi = paper_F_truth
+    with mpmath.workdps(50):
+        assert mpmath.mpf(truth.norm_lo) <= lo and hi <= mpmath.mpf(truth.norm_hi)
+
+
+# --------------------------------------------------------------------------- floating point
+
+
+def _awkward_system() -> tuple[np.ndarray, ...]:
+    """2 states, 2 inputs, 2 outputs with entries that are not short binary fractions."""
+    A = np.array([[0.1, 1.0 / 3.0], [-0.7, 0.3]]) * 0.9
+    B = np.array([[1.0 / 7.0, -0.3], [0.2, 1.0 / 11.0]])
+    C = np.array([[0.6, -1.0 / 3.0], [np.pi / 10, np.e / 10]])
+    D = np.array([[0.0, 0.1], [0.0, 0.0]])
+    return A, B, C, D
+
+
+def _mp_truncated_sum(system: tuple[np.ndarray, ...], horizon: int, dps: int = 60) -> np.ndarray:
+    """``sum_{k < horizon} |h[k]|`` entrywise in mpmath (exact float inputs, ``dps`` digits)."""
+    A, B, C, D = system
+    with mpmath.workdps(dps):
+        Am, Bm, Cm = (mpmath.matrix(M.tolist()) for M in (A, B, C))
+        acc = [[abs(mpmath.mpf(D[i, j])) for j in range(B.shape[1])] for i in range(C.shape[0])]
+        X = Bm
+        for _ in range(1, horizon):
+            H = Cm * X
+            for i in range(C.shape[0]):
+                for j in range(B.shape[1]):
+                    acc[i][j] += abs(H[i, j])
+            X = Am * X
+        return np.array([[mpmath.mpf(x) for x in row] for row in acc], dtype=object)
+
+
+def fp_margin_vs_actual_error() -> tuple[np.ndarray, np.ndarray]:
+    """Entrywise (fp margin, actual rounding error) of the truncated sum, awkward system.
+
+    The float truncated sum is recomputed with the same operations as the code (recursion
+    ``X <- A X``, then ``|C X|`` summed); the exact value comes from mpmath at 60 digits.
+    """
+    system = _awkward_system()
+    nb = linf_induced_norm(system, rtol=1e-12)
+    h = impulse_response(system, nb.horizon)
+    float_sum = np.abs(h).sum(axis=0)
+    exact = _mp_truncated_sum(system, nb.horizon)
+    err = np.array([[float(abs(mpmath.mpf(float_sum[i, j]) - exact[i, j])) for j in range(2)]
+                    for i in range(2)])
+    return np.array(nb.fp_margin), err
+
+
+def test_fp_margin_bounds_the_actual_rounding_error() -> None:
+    margin, err = fp_margin_vs_actual_error()
+    assert np.count_nonzero(err) >= 2  # not vacuous: the float sums are not exact
+    assert np.all(margin >= err), (margin, err)
+    ratio = margin[err > 0] / err[err > 0]
+    assert ratio.max() < 1e6  # and not absurdly loose (measured: 10-100, see the report)
+
+
+def test_margin_limited_certificate_is_safe_against_mpmath() -> None:
+    # rtol = 1e-15 is below what the margin allows: the message names an achievable rtol,
+    # and the certificate at that rtol must contain the mpmath truth (truncated sum + closed
+    # tail: rho ~ 0.55, 400 terms leave < 1e-60)
+    system = _awkward_system()
+    with pytest.raises(NumericalError, match=r"use rtol >= [0-9.e-]+"):
+        linf_induced_norm(system, rtol=1e-15)
+    nb = _certify(system, rtol=1e-15)
+    assert nb.rtol > 1e-15
+    exact = _mp_truncated_sum(system, 400)
+    with mpmath.workdps(60):
+        for i in range(2):
+            for j in range(2):
+                assert mpmath.mpf(nb.entrywise_lower[i, j]) <= exact[i, j]
+                assert exact[i, j] <= mpmath.mpf(nb.entrywise_upper[i, j])
+        row = max(sum(exact[i, j] for j in range(2)) for i in range(2))
+        assert mpmath.mpf(nb.lower) <= row <= mpmath.mpf(nb.upper)
+
+
+def test_numerical_error_when_fp_margin_exceeds_rtol() -> None:
+    # rho = 0.9999: ~3e5 terms for rtol 1e-13, where the summation margin alone is ~3e-11
+    G = ([[0.9999]], [[1.0]], [[1.0]], [[0.0]])
+    with pytest.raises(NumericalError, match=r"floating-point margin .* alone exceeds .* use rtol"):
+        linf_induced_norm(G, rtol=1e-13)
+
+
+# --------------------------------------------------------------------------- errors
+
+
+def test_horizon_error_names_the_horizon_needed() -> None:
+    # pole within 1e-6 of the unit circle: the closed form needs H = log(rtol)/log(a) ~ 4.1e7
+    a = 1.0 - 5e-7
+    with pytest.raises(HorizonError, match=r"horizon needed is about \d+") as info:
+        linf_induced_norm(([[a]], [[1.0]], [[1.0]], [[0.0]]), max_horizon=1000)
+    needed = int(re.search(r"about (\d+)", str(info.value)).group(1))
+    closed_form = np.log(RTOL) / np.log(a)
+    assert closed_form <= needed <= 2 * closed_form
+
+
+@pytest.mark.parametrize("a", [0.9, 0.99, -0.995, 0.999])
+def test_horizon_error_advice_is_sufficient(a: float) -> None:
+    G = ([[a]], [[1.0]], [[1.0]], [[0.0]])
+    with pytest.raises(HorizonError, match=r"raise max_horizon or rtol") as info:
+        linf_induced_norm(G, max_horizon=10)
+    needed = int(re.search(r"about (\d+)", str(info.value)).group(1))
+    nb = linf_induced_norm(G, max_horizon=needed)  # following the advice works
+    assert nb.horizon <= needed
+
+
+@pytest.mark.parametrize(
+    ("A", "match"),
+    [
+        ([[1.0]], r"not stable: eigenvalue 1 .* Schur"),
+        ([[-1.0]], r"not stable"),
+        ([[1.0 - 1e-13]], r"modulus 1 >= 1 - 1e-12"),  # 1 - 1e-13: within STABILITY_MARGIN
+        ([[0.0, -1.0], [1.0, 0.0]], r"not stable"),  # rotation: eigenvalues +-i
+        ([[1.2]], r"not stable: eigenvalue 1\.2"),
+        ([[0.5, 0.0], [0.0, -1.5]], r"eigenvalue -1\.5"),
+    ],
+)
+def test_unstable_or_marginal(A: list[list[float]], match: str) -> None:
+    n = len(A)
+    with pytest.raises(UnstableSystemError, match=match):
+        linf_induced_norm((A, np.ones((n, 1)), np.ones((1, n)), [[0.0]]))
+
+
+@pytest.mark.parametrize(
+    ("rtol", "exc", "match"),
+    [
+        (0.0, InputError, r"rtol must be positive; found 0"),
+        (-1e-3, InputError, r"rtol must be nonnegative; found -0\.001"),
+        (1.0, InputError, r"rtol must be in \(0, 1\); found 1\.0"),
+        (2.5, InputError, r"rtol must be in \(0, 1\); found 2\.5"),
+        (float("nan"), InputError, r"rtol must be a real number; found NaN"),
+        (float("inf"), InputError, r"rtol must be finite"),
+        ("tight", InputError, r"rtol must be a real number"),
+    ],
+)
+def test_bad_rtol(rtol: object, exc: type, match: str) -> None:
+    with pytest.raises(exc, match=match):
+        linf_induced_norm(PAPER_G, rtol=rtol)
+
+
+@pytest.mark.parametrize(
+    ("max_horizon", "match"),
+    [(0, r"max_horizon must be positive"), (2.5, r"max_horizon must be a positive integer"),
+     ("long", r"max_horizon must be a real number")],
+)
+def test_bad_max_horizon(max_horizon: object, match: str) -> None:
+    with pytest.raises(InputError, match=match):
+        linf_induced_norm(PAPER_G, max_horizon=max_horizon)
+
+
+def test_bad_tail_option() -> None:
+    with pytest.raises(InputError, match=r"tail must be one of \('common', 'per_row'\)"):
+        linf_induced_norm(PAPER_G, tail="rowwise")
+
+
+@pytest.mark.parametrize(
+    ("system", "exc", "match"),
+    [
+        (([[np.nan]], [[1.0]], [[1.0]], [[0.0]]), InputError, r"A must contain only finite"),
+        (([[0.5]], [[np.inf]], [[1.0]], [[0.0]]), InputError, r"B must contain only finite"),
+        (([[0.5]], [[1.0]], [[-np.inf]], [[0.0]]), InputError, r"C must contain only finite"),
+        (([[0.5]], [[1.0]], [[1.0]], [[np.nan]]), InputError, r"D must contain only finite"),
+        (([[0.5, 0.1]], [[1.0]], [[1.0]], [[0.0]]), DimensionError, r"A must be square"),
+        (([[0.5]], [[1.0, 2.0]], [[1.0]], [[0.0]]), DimensionError,
+         r"B has the wrong shape; expected \(1, 1\) instead of \(1, 2\)"),
+        (([[0.5]], [[1.0]], [[1.0], [2.0]], [[0.0]]), DimensionError,
+         r"C has the wrong shape; expected \(1, 1\) instead of \(2, 1\)"),
+        (control.tf([1.0], [1.0, 0.5]), ContinuousTimeError,
+         r"control\.sample_system.*scipy\.signal\.cont2discrete"),
+        (control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), ContinuousTimeError,
+         r"continuous-time \(dt=0\).*control\.sample_system"),
+        (scipy.signal.lti([1.0], [1.0, 0.5]), ContinuousTimeError,
+         r"continuous-time scipy system.*scipy\.signal\.cont2discrete"),
+        ("G", InputError, r"cannot interpret an object of type str"),
+    ],
+)
+def test_bad_system(system: object, exc: type, match: str) -> None:
+    with pytest.raises(exc, match=match):
+        linf_induced_norm(system)
+
+
+# --------------------------------------------------------------------------- result object
+
+
+def test_norm_bound_result_object() -> None:
+    nb = linf_induced_norm(row_max_case().system, rtol=RTOL)
+    d = nb.to_dict()
+    assert json.loads(json.dumps(d)) == d
+    assert set(d) >= {"lower", "upper", "entrywise_lower", "entrywise_upper", "horizon",
+                      "tail_bound", "fp_margin", "spectral_radius", "rtol", "method"}
+    assert re.fullmatch(r"NormBound\(lower=\S+, upper=\S+, gap=\S+, horizon=\d+, shape=\(2, 2\)\)",
+                        repr(nb))
+    assert nb.gap == nb.upper - nb.lower
+    assert nb.spectral_radius == pytest.approx(0.875)
+    for arr in (nb.entrywise_lower, nb.entrywise_upper, nb.tail_bound, nb.fp_margin):
+        assert arr.shape == (2, 2)
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0, 0] = 0.0
+    with pytest.raises(AttributeError):
+        nb.upper = 0.0  # type: ignore[misc]
+    # entrywise bounds are consistent with the norm bounds
+    assert nb.lower <= nb.entrywise_lower.sum(axis=1).max() * (1 + 1e-15)
+    assert nb.upper >= nb.entrywise_upper.sum(axis=1).max()
+
