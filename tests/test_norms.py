@@ -281,10 +281,12 @@ def stable_systems(draw: st.DrawFn) -> tuple[np.ndarray, ...]:
 
 
 @settings(max_examples=PROPERTY_EXAMPLES, deadline=None)
-@given(stable_systems())
-def test_property_bracket_contains_long_horizon_truth(system: tuple[np.ndarray, ...]) -> None:
+@given(stable_systems(), st.sampled_from(["common", "per_row"]))
+def test_property_bracket_contains_long_horizon_truth(
+    system: tuple[np.ndarray, ...], tail: str
+) -> None:
     truth = long_horizon_truth(*system)
-    nb = _certify(system)
+    nb = _certify(system, tail=tail)
     # lower <= truth <= upper, entrywise and for the norm (truth is a bracket [lo, hi] itself:
     # these checks can only fail if the certificate is wrong)
     assert nb.lower <= truth.norm_hi, (nb, truth.norm_hi)
