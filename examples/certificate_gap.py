@@ -17,23 +17,35 @@ For the realizations ``output`` and ``scaled`` of ``G(z) = 0.1/(z − 0.9)`` (th
    :mod:`robust_oco_cert.reproduce`), and where its gain settles, ``|M*|``, the minimiser of the
    ideal cost for a constant estimate.
 
+For ``H = 1`` it brackets the boundary of the FIR class from both sides: from above by the
+smallest β with a diverging *deterministic* sequence (``"periodic"`` and ``"greedy"`` families
+only, ``growth_tol = 1e-5``, so the witness' growth rate is barely positive), from below by a
+common quadratic Lyapunov function ``P`` for all products of ``k = 3`` vertex matrices
+``A_T ± β B_T C_T`` (an SDP solved by Clarabel, then *checked in floating point*: the computed
+smallest eigenvalues of ``P`` and of ``P − Πᵀ P Π`` are positive — not a rigorous certificate, no
+rounding margin is added). Between the two lies the exact boundary of memoryless time-varying
+gains, the β at which the joint spectral radius of ``{A_T ± β B_T C_T}`` reaches 1.
+
 It also validates the two certificates (at the certified β and at ``0.999 β*_known``, no
 admissible sequence may diverge) and draws, per realization, the β sweep with all boundaries and
 the witness found at the adversarial boundary.
 
-Run: ``PYTHONPATH=. python examples/certificate_gap.py [outdir]`` (about 20 s); writes
+Run: ``PYTHONPATH=. python examples/certificate_gap.py [outdir]`` (about 30 s); writes
 ``certificate_gap.png`` into ``outdir`` (default ``docs/figures``) and prints Markdown tables.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import time
+import warnings
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
+import cvxpy as cp  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -48,6 +60,42 @@ from robust_oco_cert.validate import CertificateValidation, validate_certificate
 REALIZATIONS = ("output", "scaled")
 BETAS = np.round(np.linspace(0.0, 5.0, 201), 12)
 VALIDATE = {"T": 3000, "n_random": 16}
+#: Length of the vertex products the quadratic Lyapunov function must contract.
+CQLF_PRODUCT_LENGTH = 3
+
+
+def cqlf_holds(mats: np.ndarray) -> bool:
+    """``P ⪰ I`` with ``Πᵀ P Π ⪯ P − 1e-6 I`` for every ``Π`` in ``mats``, checked afterwards."""
+    n = mats.shape[1]
+    P = cp.Variable((n, n), symmetric=True)
+    cons = [P >> np.eye(n)] + [Pi.T @ P @ Pi << P - 1e-6 * np.eye(n) for Pi in mats]
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+            cp.Problem(cp.Minimize(cp.trace(P)), cons).solve(solver="CLARABEL")
+    except cp.error.SolverError:
+        return False
+    if P.value is None:  # "inaccurate" solutions are accepted only if the check below passes
+        return False
+    Pv = 0.5 * (P.value + P.value.T)
+    return bool(np.linalg.eigvalsh(Pv).min() > 0 and all(
+        np.linalg.eigvalsh(Pv - Pi.T @ Pv @ Pi).min() > 0 for Pi in mats))
+
+
+def cqlf_beta(T, top: float, k: int = CQLF_PRODUCT_LENGTH) -> float:
+    """Largest β (bisection, 25 steps) at which :func:`cqlf_holds` for the length-``k`` products."""
+    lo, hi = 0.0, top
+    for _ in range(25):
+        b = 0.5 * (lo + hi)
+        V = [T.A + s * b * T.B @ T.C for s in (1.0, -1.0)]
+        prods = []
+        for seq in itertools.product(V, repeat=k):
+            P = np.eye(T.nstates)
+            for Vi in seq:
+                P = Vi @ P
+            prods.append(P)
+        lo, hi = (b, hi) if cqlf_holds(np.stack(prods)) else (lo, b)
+    return lo
 
 
 def constant_boundary(T) -> float:
@@ -79,6 +127,11 @@ def study(name: str) -> dict[str, object]:
     for H in (1, 5):
         out[f"fir{H}"] = validate_certificate(ex.A, ex.B, ex.K, beta=0.0, Delta=ex.Delta, H=H,
                                               **VALIDATE)
+    out["sharp"] = validate_certificate(ex.A, ex.B, ex.K, beta=0.0, Delta=ex.Delta, T=6000,
+                                        families=("periodic", "greedy"), growth_tol=1e-5,
+                                        search_rtol=1e-4)
+    s = out["sharp"].search
+    out["cqlf"] = cqlf_beta(ex.true_loop().T, s.upper if s and s.upper else 10.0)
     out["const"] = constant_boundary(ex.true_loop().T)
     ctrl = OCOController(ex.A, ex.B, ex.K, H=1, eta=ex.eta, Q=ex.Q, R=ex.R)
     out["M_star"] = ideal_optimum(ctrl, ex.d_amplitude)
@@ -100,7 +153,7 @@ def fir_text(v: CertificateValidation) -> str:
     per = "" if w is None or w.period is None else f", period {w.period}"
     rate = "" if w is None or w.exact_rate is None else f", exact rate {w.exact_rate:.2e}/step"
     fam = "" if w is None else f" ({w.family}{per}{rate})"
-    return f"({s.lower:.4g}, {s.upper:.4g}]{fam}"
+    return f"({s.lower:.5g}, {s.upper:.5g}]{fam}"
 
 
 def val_text(v: CertificateValidation | None) -> str:
@@ -128,6 +181,12 @@ def tables(results: list[dict[str, object]]) -> str:
             f"| {r['name']} | {cert} | {r['known']:.6g} | {fir_text(r['fir1'])} | "
             f"{fir_text(r['fir5'])} | {r['const']:.4g} | {learned} | {r['M_star']:.4g} |"
         )
+    lines += ["", "| realization | quadratic Lyapunov bound (products of length "
+              f"{CQLF_PRODUCT_LENGTH}, checked in floating point) | smallest β with a diverging "
+              "deterministic sequence (growth_tol = 1e-5) | β*_known |", "|---|---|---|---|"]
+    for r in results:
+        lines.append(f"| {r['name']} | {r['cqlf']:.4g} | {fir_text(r['sharp'])} | "
+                     f"{r['known']:.6g} |")
     lines += ["", "| realization | validation at the certified β | validation at 0.999 β*_known |",
               "|---|---|---|"]
     for r in results:
