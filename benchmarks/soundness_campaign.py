@@ -1,0 +1,89 @@
+"""Soundness campaign (issue 7): random interconnections attacked with independent checks.
+
+Prints one row per category: cases tried, declined (clean HorizonError/NumericalError), errors,
+entries of N checked against the independent truth and violations, undecided truth checks,
+disagreements between the perron/bisection/lp methods, LP/GP solver failures, certificates the
+truth proves false, verify() failures, accepted tampered certificates, closed-loop runs and
+divergences (peak of p or w_hat above the a priori small-gain bound, or non-finite), the largest
+peak/bound ratio seen, and the time spent.
+
+    python benchmarks/soundness_campaign.py --cases 200 --workers 2
+
+``--cases`` is per category. Exit code 0 when no violation was found, 1 otherwise. Every finding
+names its case and seed; ``robust_oco_cert.campaign.run_case(CaseSpec(category, index, seed))``
+reproduces it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+
+from robust_oco_cert.campaign import CATEGORIES, CampaignOptions, CaseResult, run_campaign
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--cases", type=int, default=20, help="cases per category (default 20)")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="processes (ProcessPoolExecutor); 1 = serial in this process")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--categories", default=",".join(CATEGORIES),
+                    help=f"comma-separated subset of {','.join(CATEGORIES)}")
+    ap.add_argument("--no-closed-loop", action="store_true", help="skip the closed-loop runs")
+    ap.add_argument("--T", type=int, default=300, help="closed-loop horizon (steps)")
+    ap.add_argument("--lp-solver", default=None, help="cvxpy solver of the lp method")
+    ap.add_argument("--json", metavar="FILE", help="also write the full report as JSON")
+    ap.add_argument("--quiet", action="store_true", help="no per-case progress on stderr")
+    args = ap.parse_args(argv)
+    cats = tuple(c.strip() for c in args.categories.split(",") if c.strip())
+    opts = CampaignOptions(closed_loop=not args.no_closed_loop, T=args.T,
+                           lp_solver=args.lp_solver)
+    total = args.cases * len(cats)
+    done = [0]
+
+    def progress(r: CaseResult) -> None:
+        done[0] += 1
+        if not args.quiet:
+            print(f"\r{done[0]}/{total} cases", end="", file=sys.stderr, flush=True)
+
+    if args.workers > 1:
+        with ProcessPoolExecutor(args.workers) as ex:
+            rep = run_campaign(args.cases, categories=cats, seed=args.seed, options=opts,
+                               executor=ex, progress=progress)
+    else:
+        rep = run_campaign(args.cases, categories=cats, seed=args.seed, options=opts,
+                           progress=progress)
+    if not args.quiet:
+        print(file=sys.stderr)
+    print(f"soundness campaign: {args.cases} cases per category, seed {args.seed}, "
+          f"{args.workers} worker(s), closed loop {'off' if args.no_closed_loop else 'on'} "
+          f"(T = {args.T})")
+    print(rep.table())
+    declined = [r for r in rep.results if r.outcome == "declined"]
+    if declined:
+        kinds: dict[str, int] = {}
+        for r in declined:
+            key = r.detail.split(":")[0] + ": " + r.detail.split(":")[1].split(";")[0][:70]
+            kinds[key] = kinds.get(key, 0) + 1
+        print("declined (clean errors, not violations):")
+        for k, v in sorted(kinds.items(), key=lambda kv: -kv[1]):
+            print(f"  {v:5d}  {k}")
+    lp = [f for f in rep.findings if "solver failure" in f]
+    if lp:
+        print(f"solver failures ({len(lp)}), e.g.: {lp[0][:200]}")
+    bad = [f for f in rep.findings if "solver failure" not in f]
+    if bad:
+        print("FINDINGS:")
+        for f in bad:
+            print("  " + f)
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rep.to_dict(), fh, indent=1)
+    return 0 if rep.ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,305 @@
+"""Tests of robust_oco_cert.campaign: the soundness campaign, its oracle and its executors.
+
+The campaign is only worth something if its checks can fail; the "mutation" tests below break
+the code under test on purpose (a norm bound that is too low, a verify() that accepts anything,
+a gain bound far above the certified one) and check that the campaign notices.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from robust_oco_cert import InputError, build_lft, certify, lai_seiler, max_beta
+from robust_oco_cert import campaign as cp
+from robust_oco_cert.campaign import (
+    CATEGORIES,
+    CampaignOptions,
+    CaseSpec,
+    closed_loop_runs,
+    generate_case,
+    run_campaign,
+    run_case,
+    theorem2_beta,
+    truth_bracket,
+)
+from robust_oco_cert.systems import DiscreteSystem
+
+#: Closed-form reference vs the longdouble truth bracket (its width is ~1e-12 relative).
+TRUTH_RTOL = 1e-11
+#: theorem2_beta vs the SPEC section 4 closed form for SISO blocks.
+BETA_RTOL = 1e-12
+#: A small campaign for the normal suite (seconds).
+FAST = CampaignOptions(T=60)
+
+
+def _zero_delta(nu: int) -> DiscreteSystem:
+    return DiscreteSystem(np.zeros((0, 0)), np.zeros((0, nu)), np.zeros((nu, 0)),
+                          np.zeros((nu, nu)))
+
+
+# ---------------------------------------------------------------------------------------------
+# the independent oracle
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("a, b, c", [(0.9, 0.1, 1.0), (-0.95, 0.3, -2.0), (0.5, 1.0, 1.0),
+                                     (0.999, 1e-3, 1.0)])
+def test_truth_bracket_first_order_closed_form(a, b, c):
+    # source: closed form |cb| / (1 - |a|) (geometric series), exact from the float entries
+    exact = float(abs(Fraction(c) * Fraction(b)) / (1 - abs(Fraction(a))))
+    tb = truth_bracket(DiscreteSystem([[a]], [[b]], [[c]], [[0.0]]))
+    assert tb.decided
+    assert tb.lo[0, 0] <= exact <= tb.hi[0, 0]
+    assert tb.hi[0, 0] - tb.lo[0, 0] <= TRUTH_RTOL * exact
+
+
+def test_truth_bracket_mimo_delay_is_exact():
+    # source: definition -- K z^-2 has the single Markov parameter h[2] = K, N = |K|
+    K = np.array([[1.0, -2.0, 0.5], [0.25, 3.0, -1.0]])
+    A = np.block([[np.zeros((3, 3)), np.zeros((3, 3))], [np.eye(3), np.zeros((3, 3))]])
+    B = np.vstack([np.eye(3), np.zeros((3, 3))])
+    C = np.hstack([np.zeros((2, 3)), K])
+    tb = truth_bracket(DiscreteSystem(A, B, C, np.zeros((2, 3))))
+    assert np.all(tb.lo <= np.abs(K)) and np.all(np.abs(K) <= tb.hi)
+
+
+def test_truth_bracket_undecided_when_horizon_too_short():
+    tb = truth_bracket(DiscreteSystem([[0.9999]], [[1.0]], [[1.0]], [[0.0]]), max_horizon=1000)
+    assert not tb.decided and np.all(np.isinf(tb.hi))
+
+
+@pytest.mark.parametrize("delta", [0.0, 0.3, 1.0, 2.0])
+def test_theorem2_beta_matches_spec_closed_form(delta):
+    # source: SPEC section 4, SISO blocks: beta* = (1 - delta a)/(e (1 - delta a) + delta b c)
+    # for N = [[a, b], [c, e]] (with eps = 0 the Perron formula is exact)
+    a, b, c, e = 0.2, 0.7, 0.4, 0.3
+    N = np.array([[a, b], [c, e]])
+    expected = (1 - delta * a) / (e * (1 - delta * a) + delta * b * c)
+    assert math.isclose(theorem2_beta(N, 1, delta, 0.0), expected, rel_tol=BETA_RTOL)
+
+
+def test_theorem2_beta_matches_grid_search_mimo():
+    # independent check by brute force: largest beta over a fine log grid of scales s
+    rng = np.random.default_rng(3)
+    nu, nx = 2, 3
+    for _ in range(20):
+        N = rng.uniform(0, 1, (nu + nx, 2 * nu)) * (rng.random((nu + nx, 2 * nu)) < 0.8)
+        delta = float(rng.uniform(0, 0.8) / max(N[:nu, :nu].sum(axis=1).max(), 1e-3))
+        got = theorem2_beta(N, nu, delta, 1e-9)
+        a, b = N[:, :nu].sum(axis=1), N[:, nu:].sum(axis=1)
+        s = np.geomspace(1e-6, 1e6, 20001)[:, None]
+        one = 1 - 1e-9
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r1 = np.where(b[:nu] > 0, s * (one - delta * a[:nu]) / b[:nu], np.inf)
+            r2 = np.where(b[nu:] > 0, (one - delta * a[nu:] * s) / b[nu:],
+                          np.where(delta * a[nu:] * s <= one, np.inf, -np.inf))
+        best = float(np.minimum(r1.min(axis=1), r2.min(axis=1)).max())
+        if math.isinf(got):
+            assert best > 1e5
+        else:
+            assert best <= got * (1 + 1e-9)
+            assert best >= got * (1 - 2e-3)  # grid resolution
+
+
+def test_theorem2_beta_agrees_with_max_beta_on_lai_seiler():
+    lft = lai_seiler().lft()
+    res = max_beta(lft, 1.0)
+    own = theorem2_beta(res.norm_bound.entrywise_upper, 1, 1.0, 1e-9)
+    assert math.isclose(res.beta, own, rel_tol=1e-9)
+
+
+# ---------------------------------------------------------------------------------------------
+# generators and the physical loop
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("category", CATEGORIES)
+def test_generated_cases_are_deterministic_and_stabilised(category):
+    spec = cp.case_spec(category, 4, seed=11)
+    c1, c2 = generate_case(spec), generate_case(spec)
+    assert np.array_equal(c1.A, c2.A) and np.array_equal(c1.B, c2.B)
+    lft = build_lft(c1.A, c1.B, c1.K, estimator=c1.estimator)  # raises if not stabilising
+    assert lft.spectral_radius < 1
+
+
+def test_physical_loop_matches_frozen_gain_impulse_response():
+    # with a constant gain M, Delta = 0 and the one-step estimator, w_hat_t = B d_{t-1}
+    # exactly (SPEC section 1), whatever M is: the loop simulator must reproduce it
+    A, B, K = np.array([[0.9]]), np.array([[0.1]]), np.array([[0.15]])
+    Ks = DiscreteSystem(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), K)
+    out = closed_loop_runs(A, B, Ks, None, betas=np.array([2.0]), deltas=[_zero_delta(1)],
+                           adversaries=["bang_bang"], H=1, T=200, rng=np.random.default_rng(0))
+    assert out["peak_w"][0] <= 0.1 * out["peak_d"][0] * (1 + 1e-12)
+
+
+def test_closed_loop_detects_a_destabilising_gain():
+    # mutation check: far above the certified beta the greedy gains make the loop diverge, so
+    # "no divergence" at the certified beta is a result, not a property of the harness
+    ex = lai_seiler()
+    lft = ex.lft()
+    delta = 1.0
+    beta = max_beta(lft, delta).beta_upper * 50
+    Ks = DiscreteSystem(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.atleast_2d(ex.K))
+    Delta = DiscreteSystem(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[delta]])
+    out = closed_loop_runs(np.atleast_2d(ex.A), np.atleast_2d(ex.B), Ks, None,
+                           betas=np.array([beta]), deltas=[Delta], adversaries=["greedy"], H=1,
+                           T=300, rng=np.random.default_rng(0))
+    cert = certify(lft, delta, max_beta(lft, delta).beta)
+    assert out["peak_w"][0] > 1e6 * max(cert.N_upper.max(), 1.0)
+
+
+@pytest.mark.parametrize("kind", cp.DELTA_KINDS)
+def test_random_delta_respects_the_bound(kind):
+    rng = np.random.default_rng(5)
+    for nu in (1, 2, 3):
+        D = cp._random_delta(rng, kind, nu, 0.7)
+        tb = truth_bracket(D)
+        assert tb.lo.sum(axis=1).max() <= 0.7
+
+
+# ---------------------------------------------------------------------------------------------
+# cases and campaigns
+# ---------------------------------------------------------------------------------------------
+
+
+def test_small_campaign_every_category_is_clean():
+    rep = run_campaign(1, seed=2024, options=FAST)
+    s = rep.summary()
+    assert rep.ok, rep.findings
+    assert set(s) == set(CATEGORIES) | {"total"}
+    assert s["total"]["cases"] == len(CATEGORIES)
+    assert s["total"]["norm_entries"] > 0
+    assert "violations: 0" in rep.table()
+    d = rep.to_dict()
+    assert d["violations"] == 0 and len(d["results"]) == len(CATEGORIES)
+
+
+def test_run_case_is_reproducible_from_its_spec():
+    spec = cp.case_spec("mimo", 0, seed=5)
+    r1, r2 = run_case(spec, FAST), run_case(spec, FAST)
+    strip = {"seconds"}
+    d1 = {k: v for k, v in r1.to_dict().items() if k not in strip}
+    d2 = {k: v for k, v in r2.to_dict().items() if k not in strip}
+    assert d1 == d2
+
+
+def test_thread_pool_gives_the_serial_results():
+    opts = CampaignOptions(closed_loop=False)
+    serial = run_campaign(1, categories=("siso", "mimo"), seed=9, options=opts)
+    with ThreadPoolExecutor(2) as ex:
+        pooled = run_campaign(1, categories=("siso", "mimo"), seed=9, options=opts, executor=ex)
+    for a, b in zip(serial.results, pooled.results, strict=True):
+        assert a.spec == b.spec and a.beta == b.beta and a.norm_entries == b.norm_entries
+    assert pooled.executor == "ThreadPoolExecutor"
+
+
+def test_process_pool_campaign():
+    with ProcessPoolExecutor(2) as ex:
+        rep = run_campaign({"siso": 2, "custom_estimator": 2}, seed=3, options=FAST, executor=ex)
+    assert rep.ok, rep.findings
+    assert rep.summary()["total"]["cases"] == 4
+    assert rep.executor == "ProcessPoolExecutor"
+
+
+def test_dask_cluster_campaign():
+    distributed = pytest.importorskip("distributed")  # optional: not a dependency
+    with distributed.Client(processes=False, n_workers=1, threads_per_worker=2) as client:
+        rep = run_campaign(1, categories=("siso",), seed=1, options=FAST,
+                           executor=client.get_executor())
+    assert rep.ok
+
+
+def test_declines_are_counted_not_violations():
+    # a horizon far too short for a lightly damped loop: HorizonError -> "declined"
+    opts = CampaignOptions(max_horizon=64, rtol_lightly_damped=1e-9)
+    r = run_case(cp.case_spec("lightly_damped", 0, seed=1), opts)
+    assert r.outcome == "declined" and "HorizonError" in r.detail
+    assert r.violations == 0
+
+
+@pytest.mark.parametrize("cases, kwargs, match", [
+    ({"nope": 1}, {}, "unknown category"),
+    (-1, {}, "must be >= 0"),
+    (1.5, {}, "cases must be an int"),
+    (1, {"executor": object()}, "concurrent.futures.Executor"),
+])
+def test_run_campaign_rejects_bad_arguments(cases, kwargs, match):
+    with pytest.raises(InputError, match=match):
+        run_campaign(cases, **kwargs)
+
+
+# ---------------------------------------------------------------------------------------------
+# mutation checks: the campaign notices broken code
+# ---------------------------------------------------------------------------------------------
+
+
+def test_campaign_catches_a_norm_bound_that_is_too_low(monkeypatch):
+    real = cp.linf_induced_norm
+
+    def too_low(sys, **kw):
+        nb = real(sys, **kw)
+        import dataclasses
+
+        return dataclasses.replace(nb, entrywise_upper=nb.entrywise_upper * (1 - 1e-6),
+                                   upper=nb.upper * (1 - 1e-6))
+
+    monkeypatch.setattr(cp, "linf_induced_norm", too_low)
+    r = run_case(cp.case_spec("siso", 1, seed=0), CampaignOptions(closed_loop=False))
+    assert r.norm_violations > 0 and r.violations > 0
+
+
+def test_campaign_catches_a_verify_that_accepts_everything(monkeypatch):
+    certify_mod = importlib.import_module("robust_oco_cert.certify")  # the module, not the function
+
+    monkeypatch.setattr(certify_mod.Certificate, "verify",
+                        lambda self, **kw: certify_mod.Verification(True, 0.0, ""))
+    rep = run_campaign(3, categories=("siso",), seed=0, options=CampaignOptions(closed_loop=False))
+    assert sum(r.tamper_accepted for r in rep.results) > 0
+
+
+def test_campaign_catches_an_unsound_beta(monkeypatch):
+    # certificates computed from N_lower instead of N_upper are not proofs: the truth checks
+    # (and the closed-loop bound) must object on some case
+    real = cp.max_beta
+
+    def optimistic(lft, delta, *, norm_bound=None, **kw):
+        import dataclasses
+
+        nb = dataclasses.replace(norm_bound, entrywise_upper=norm_bound.entrywise_lower * 0.9)
+        return real(lft, delta, norm_bound=nb, **kw)
+
+    monkeypatch.setattr(cp, "max_beta", optimistic)
+    rep = run_campaign(4, categories=("siso", "mimo"), seed=0,
+                       options=CampaignOptions(closed_loop=False))
+    assert sum(r.certificate_violations for r in rep.results) > 0
+
+
+# ---------------------------------------------------------------------------------------------
+# the large campaign
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_large_campaign_is_clean():
+    with ProcessPoolExecutor(2) as ex:
+        rep = run_campaign(40, seed=7, executor=ex)
+    assert rep.ok, rep.findings
+    s = rep.summary()["total"]
+    assert s["cl_runs"] > 5_000 and s["divergences"] == 0
+    assert s["declined"] <= 0.1 * s["cases"]
+
+
+def test_case_spec_is_picklable_and_result_json_ready():
+    import json
+    import pickle
+
+    spec = CaseSpec("siso", 0, 123)
+    assert pickle.loads(pickle.dumps(spec)) == spec
+    r = run_case(cp.case_spec("siso", 0, seed=0), CampaignOptions(closed_loop=False))
+    json.dumps(r.to_dict())
