@@ -63,8 +63,9 @@ def main(argv: list[str] | None = None) -> int:
             cost = sweep.average_cost[i]
             div = sweep.diverged[i]
             first = float(BETAS[div].min()) if div.any() else math.nan
+            smallest = f" (smallest: beta = {first:.4g})" if div.any() else ""
             print(f"  {plant:<9}: J_T/T at beta = 0: {cost[0]:.1f}, at U-OCO: {cost[-1]:.4g}; "
-                  f"{int(div.sum())} of {div.size} runs diverged (smallest: beta = {first:.4g}); "
+                  f"{int(div.sum())} of {div.size} runs diverged{smallest}; "
                   f"largest ||M_t|| used: {np.nanmax(sweep.max_gain_norm[i]):.4f}")
             ax.plot(finite, np.where(div[:-1], np.nan, cost[:-1]), style, lw=1.6,
                     label=f"{plant} model" if plant == "perfect" else "true plant G F")

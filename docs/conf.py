@@ -1,0 +1,174 @@
+"""Sphinx configuration of the robust_oco_cert documentation.
+
+Build (from the repository root, warnings are errors as in ``.ci/run``)::
+
+    python -m pip install -e ".[docs]"
+    sphinx-build -W --keep-going -b html docs docs/_build/html
+
+Two build-time hooks keep the site in step with the code:
+
+* every public name in ``robust_oco_cert.__all__`` that ``api.rst`` does not group by hand is
+  listed under "Other public names" at the end of the API reference, so the reference is
+  always complete (group such names by hand when convenient);
+* Markdown pages that other parts of the project add at the top level of ``docs/`` are listed
+  in the "Topics" table of contents of the front page automatically (known pages first, in the
+  order of :data:`TOPIC_PAGES`), so a new page is never an orphan (an orphan is a warning,
+  hence an error under ``-W``).
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+DOCS = Path(__file__).resolve().parent
+sys.path.insert(0, str(DOCS.parent))
+
+import robust_oco_cert  # noqa: E402
+
+project = "robust_oco_cert"
+author = "robust_oco_cert developers"
+copyright = "2024-2025, robust_oco_cert developers"  # noqa: A001
+release = robust_oco_cert.__version__
+version = ".".join(release.split(".")[:2])
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.mathjax",
+    "sphinx.ext.viewcode",
+    "numpydoc",
+    "myst_parser",
+]
+
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+root_doc = "index"
+templates_path = ["_templates"]
+exclude_patterns = ["_build", "Thumbs.db", ".DS_Store", "**.ipynb_checkpoints"]
+
+# --- MyST (Markdown pages) ------------------------------------------------------------------
+myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
+myst_heading_anchors = 3
+myst_dmath_double_inline = True
+
+# --- autodoc / autosummary / numpydoc -------------------------------------------------------
+autosummary_generate = True
+autosummary_imported_members = True
+autodoc_typehints = "none"  # numpydoc shows the documented types; signatures stay readable
+autodoc_default_options = {"members": False}
+add_module_names = False
+
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+numpydoc_xref_param_type = False
+numpydoc_attributes_as_param_list = True
+# Validation: checks whose failure is a real defect of a public docstring (warnings -> errors
+# under -W). Left out on purpose: the summary/extended-summary style checks (SS03/SS05/ES01:
+# many summaries end in an equation label or start with a formula), "See Also"/"Examples"
+# presence (SA01/EX01: not every helper needs them), and the Parameters/Returns completeness
+# checks PR01/PR02/RT01 (dataclass fields and keyword options are documented on the class or
+# module, which numpydoc cannot see).
+numpydoc_validation_checks = {
+    "GL02",  # closing quotes on their own line
+    "GL03",  # double line break
+    "GL05",  # tabs
+    "GL06",  # unknown section
+    "GL07",  # sections in the wrong order
+    "GL10",  # wrong directive syntax
+    "PR03",  # parameters in the wrong order
+    "PR06",  # wrong parameter type spelling (e.g. "integer" for "int")
+    "PR10",  # missing space before the colon of a parameter
+    "SS01",  # no summary
+}
+numpydoc_validation_exclude = {
+    # module constants: numpydoc would validate the docstring of their type (tuple)
+    r"\.PROJECTION_METHODS$",
+    r"\.__repr__$",
+    r"\.__str__$",
+    r"\.__bool__$",
+}
+
+# --- HTML -----------------------------------------------------------------------------------
+html_theme = "pydata_sphinx_theme"
+html_title = f"robust_oco_cert {release}"
+html_static_path: list[str] = []
+html_show_sourcelink = False
+html_theme_options = {
+    "navigation_with_keys": False,
+    "show_toc_level": 2,
+    "navbar_align": "left",
+    "secondary_sidebar_items": ["page-toc"],
+    "footer_start": ["copyright"],
+    "footer_end": ["sphinx-version"],
+}
+html_context = {"default_mode": "light"}
+
+# --- build-time checks ----------------------------------------------------------------------
+
+#: Pages written alongside the code, in the order they appear under "Topics" when present.
+TOPIC_PAGES = ("paper_example", "projections", "projection_closed_loop", "conservatism")
+
+#: Top-level pages that have a fixed place in the front page's tables of contents.
+FIXED_PAGES = {"index", "quickstart", "theory", "cli", "benchmarks", "api"}
+
+TOPICS_MARKER = "<!-- topics -->"
+
+
+def topic_pages() -> list[str]:
+    """Top-level Markdown pages not placed elsewhere: known ones first, then alphabetically."""
+    present = {p.stem for p in DOCS.glob("*.md")} - FIXED_PAGES
+    known = [name for name in TOPIC_PAGES if name in present]
+    return known + sorted(present - set(known))
+
+
+def _insert_topics(app, docname, source):  # noqa: ANN001  (Sphinx event signature)
+    if docname == "index" and TOPICS_MARKER in source[0]:
+        entries = "\n".join(topic_pages())
+        toc = f"```{{toctree}}\n:caption: Topics\n:maxdepth: 1\n\n{entries}\n```"
+        source[0] = source[0].replace(TOPICS_MARKER, toc)
+
+
+OTHER_API_MARKER = ".. other-public-names"
+
+
+def ungrouped_api_names() -> list[str]:
+    """Public names of ``robust_oco_cert.__all__`` that ``api.rst`` does not list by hand."""
+    text = (DOCS / "api.rst").read_text()
+    listed = set(re.findall(r"^ {3,}([A-Za-z_][A-Za-z0-9_]*)\s*$", text, flags=re.M))
+    listed |= set(re.findall(r"^\.\. auto\w+:: (?:[\w.]+\.)?(\w+)\s*$", text, flags=re.M))
+    return [n for n in robust_oco_cert.__all__ if not n.startswith("__") and n not in listed]
+
+
+def _autodoc_directive(name: str) -> str:
+    obj = getattr(robust_oco_cert, name)
+    if isinstance(obj, type):
+        return f".. autoclass:: {name}\n   :members:\n"
+    return f".. autofunction:: {name}\n" if callable(obj) else f".. autodata:: {name}\n"
+
+
+def _insert_other_api(app, docname, source):  # noqa: ANN001
+    # autosummary creates its stub pages from the files on disk, before this event, so the
+    # names added here are documented in place with autodoc directives instead
+    if docname == "api" and OTHER_API_MARKER in source[0]:
+        names = ungrouped_api_names()
+        block = ""
+        if names:
+            body = "\n".join(_autodoc_directive(n) for n in names)
+            block = (
+                "Other public names\n------------------\n\n"
+                "Exported by ``robust_oco_cert`` but not yet grouped above.\n\n" + body
+            )
+        source[0] = source[0].replace(OTHER_API_MARKER, block)
+
+
+def _outdated(app, env, added, changed, removed):  # noqa: ANN001
+    # a page added or removed changes the front page's topics; a new public name changes api
+    return ["index", "api"] if (added or removed) else []
+
+
+def setup(app):  # noqa: ANN001, D103
+    app.connect("source-read", _insert_topics)
+    app.connect("source-read", _insert_other_api)
+    app.connect("env-get-outdated", _outdated)
+    return {"parallel_read_safe": True}
