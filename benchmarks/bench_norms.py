@@ -18,7 +18,9 @@ Targets (issue 2, on the 2-core machine): (100,10,20) certified to rtol = 1e-9 i
 and at least 5x faster than the python-control route at equal horizon. Exit code 1 if missed.
 
 Run from the repository root: ``python benchmarks/bench_norms.py [--seed 0] [--repeats 5]
-[--json out.json]``.
+[--blas-threads 1] [--json out.json]``. On a machine shared with other jobs, multithreaded
+OpenBLAS on these small products collapses under contention; ``--blas-threads 1`` gives stable
+timings (both routes use the same setting).
 """
 
 from __future__ import annotations
@@ -33,6 +35,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run without installation
+if "--blas-threads" in sys.argv:  # must be set before numpy loads OpenBLAS
+    _threads = sys.argv[sys.argv.index("--blas-threads") + 1]
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[_var] = _threads
 
 import control  # noqa: E402
 import numpy as np  # noqa: E402
@@ -111,11 +117,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--blas-threads", type=int, default=None,
+                        help="BLAS threads (default: the library's; 1 is robust to other load)")
     args = parser.parse_args(argv)
 
     print(f"certified linf_induced_norm vs python-control {control.__version__} "
           f"(impulse_response + abs sum, same horizon); rho(A) = {SPECTRAL_RADIUS}, "
-          f"seed {args.seed}, best of {args.repeats}; load average {os.getloadavg()[0]:.2f}")
+          f"seed {args.seed}, best of {args.repeats}; BLAS threads "
+          f"{os.environ.get('OPENBLAS_NUM_THREADS', 'default')}; "
+          f"load average {os.getloadavg()[0]:.2f}")
     rows = run(args.seed, args.repeats)
     header = (f"{'(n,m,p)':>12} {'rtol':>8} {'horizon':>7} {'certified s':>11} "
               f"{'control s':>9} {'ratio':>6} {'upper':>14} {'gap':>9} {'gap/upper':>9} "
