@@ -250,7 +250,7 @@ class _TailBounder:
         """Entrywise bound ``(ny, nu)`` on ``sum_{k>=0} |c_i A^k x_j|`` for columns ``x_j``."""
         best = np.full((self.ny, X.shape[1]), np.inf)
         for r, W, row_ws in zip(self.radii, self.common, self.rows, strict=True):
-            denom = 1.0 - r * r
+            denom = (1.0 - r) * (1.0 + r)  # 2 roundings; fl(1 - r*r) cancels for r ~ 1
             if self.per_row:
                 t = np.vstack([np.sqrt(self._quad(Wi, X) / denom) for Wi in row_ws])
             else:
@@ -262,7 +262,8 @@ class _TailBounder:
         """Bound ``v_l >= sum_{k>=0} |c_i A^k e_l|`` for every row ``i`` (common ``W``)."""
         best = np.full(self.common[0].shape[0], np.inf)
         for r, W in zip(self.radii, self.common, strict=True):
-            best = np.minimum(best, np.sqrt(np.maximum(np.diag(W), 0.0) / (1.0 - r * r)))
+            denom = (1.0 - r) * (1.0 + r)
+            best = np.minimum(best, np.sqrt(np.maximum(np.diag(W), 0.0) / denom))
         return _inflate(best)
 
 
