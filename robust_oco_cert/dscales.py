@@ -105,14 +105,15 @@ def _perron_gamma(bs: BlockSums, delta: float, beta: float) -> float:
     y = _times(beta, bs.b1)[:, None]
     z = delta * bs.a2[None, :]
     w = _times(beta, bs.b2)[None, :]
-    rho = 0.5 * (x + w) + np.sqrt(0.25 * (x - w) ** 2 + y * z)
+    # hypot: squaring (x - w) / 2 and y z under- or overflows for tiny or huge entries
+    rho = 0.5 * (x + w) + np.hypot(0.5 * (x - w), np.sqrt(y) * np.sqrt(z))
     return float(rho.max())
 
 
 def _scale_interval(bs: BlockSums, delta: float, beta: float, gamma: float) -> tuple[float, float]:
     """Interval of ``s`` on which every scaled row sum is ``<= gamma`` (may be empty)."""
     s_lo, s_hi = 0.0, math.inf
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # inf is meant
         room1 = gamma - delta * bs.a1
         need1 = _times(beta, bs.b1)
         if np.any((need1 > 0) & (room1 <= 0)) or np.any(room1 < 0):
@@ -133,7 +134,7 @@ def _pick_scale(s_lo: float, s_hi: float) -> float:
         return max(2.0 * s_lo, 1.0)
     if s_lo == 0.0:
         return 0.5 * s_hi if s_hi > 0 else 1.0
-    return math.sqrt(s_lo * s_hi)
+    return math.sqrt(s_lo) * math.sqrt(s_hi)  # s_lo * s_hi can overflow
 
 
 def best_scale(
