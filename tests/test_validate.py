@@ -137,7 +137,6 @@ def test_periodic_witness_rate_matches_independent_product():
     assert w.growth_rate == pytest.approx(exact, abs=CONSTANT_RATE_ATOL)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("realization", ["output", "scaled"])
 def test_search_bracket_between_known_and_constant_gain_boundary(realization):
     """beta*_known <= empirical boundary <= boundary of constant gains (both admissible)."""
