@@ -25,7 +25,15 @@ from pathlib import Path
 DOCS = Path(__file__).resolve().parent
 sys.path.insert(0, str(DOCS.parent))
 
+import sphinx.ext.autosummary  # noqa: E402
+
 import robust_oco_cert  # noqa: E402
+
+# The summaries in the API tables are the first sentence of each docstring; many of ours cite
+# "eq. (label)" early, which autosummary would take for the end of the sentence.
+sphinx.ext.autosummary.WELL_KNOWN_ABBREVIATIONS = (
+    *sphinx.ext.autosummary.WELL_KNOWN_ABBREVIATIONS, "eq.", "eqs.",
+)
 
 project = "robust_oco_cert"
 author = "robust_oco_cert developers"
@@ -56,7 +64,6 @@ myst_dmath_double_inline = True
 autosummary_generate = True
 autosummary_imported_members = True
 autodoc_typehints = "none"  # numpydoc shows the documented types; signatures stay readable
-autodoc_default_options = {"members": False}
 add_module_names = False
 
 numpydoc_show_class_members = False
@@ -92,17 +99,23 @@ numpydoc_validation_exclude = {
 # --- HTML -----------------------------------------------------------------------------------
 html_theme = "pydata_sphinx_theme"
 html_title = f"robust_oco_cert {release}"
-html_static_path: list[str] = []
+html_static_path = ["_static"]
+html_css_files = ["custom.css"]
 html_show_sourcelink = False
 html_theme_options = {
     "navigation_with_keys": False,
     "show_toc_level": 2,
     "navbar_align": "left",
+    "header_links_before_dropdown": 3,
     "secondary_sidebar_items": ["page-toc"],
     "footer_start": ["copyright"],
     "footer_end": ["sphinx-version"],
 }
 html_context = {"default_mode": "light"}
+# no left sidebar on the pages (the navigation bar and the previous/next links suffice, and the
+# reports printed in the tutorials need the width), except on the API entries, where it lists
+# the other entries
+html_sidebars = {"*": [], "tutorials/*": [], "generated/*": ["sidebar-nav-bs"]}
 
 # --- build-time checks ----------------------------------------------------------------------
 
@@ -113,6 +126,7 @@ TOPIC_PAGES = ("paper_example", "projections", "projection_closed_loop", "conser
 FIXED_PAGES = {"index", "quickstart", "theory", "cli", "benchmarks", "api"}
 
 TOPICS_MARKER = "<!-- topics -->"
+TOPICS_TOC_MARKER = "<!-- topics-toctree -->"
 
 
 def topic_pages() -> list[str]:
@@ -123,10 +137,15 @@ def topic_pages() -> list[str]:
 
 
 def _insert_topics(app, docname, source):  # noqa: ANN001  (Sphinx event signature)
+    # the front page lists the topic pages (links) and holds their hidden toctree, which fixes
+    # their place in the navigation bar
     if docname == "index" and TOPICS_MARKER in source[0]:
-        entries = "\n".join(topic_pages())
-        toc = f"```{{toctree}}\n:caption: Topics\n:maxdepth: 1\n\n{entries}\n```"
-        source[0] = source[0].replace(TOPICS_MARKER, toc)
+        pages = topic_pages()
+        links = "\n".join(f"- {{doc}}`{name}`" for name in pages)
+        entries = "\n".join(pages)
+        toc = f"```{{toctree}}\n:hidden:\n:caption: Topics\n\n{entries}\n```"
+        text = source[0].replace(TOPICS_MARKER, f"**Topics**\n\n{links}" if pages else "")
+        source[0] = text.replace(TOPICS_TOC_MARKER, toc if pages else "")
 
 
 OTHER_API_MARKER = ".. other-public-names"
