@@ -32,6 +32,19 @@ from .exceptions import (
     SolverError,
     UnstableSystemError,
 )
+from .hinf import HinfBound, hinf_norm
+from .l2cert import (
+    L2Certificate,
+    LinfStructuredResult,
+    ScaledNormL2,
+    UncertaintyWeight,
+    fir_ltv_l2_bound,
+    fit_uncertainty_weight,
+    max_beta_l2,
+    max_beta_linf_blocks,
+    max_beta_linf_structured,
+    scaled_norm_l2,
+)
 from .lft import (
     Baseline,
     DeltaLoop,
@@ -48,6 +61,7 @@ from .projections import (
     induced_inf_norm,
     project_linf_ball,
     project_rows_l1,
+    project_spectral_ball,
 )
 from .reproduce import Reproduction, evaluate_realization, reproduce
 from .simulate import (
@@ -72,6 +86,19 @@ __version__ = "0.1.0"
 
 __all__ = [
     "__version__",
+    "HinfBound",
+    "hinf_norm",
+    "L2Certificate",
+    "LinfStructuredResult",
+    "ScaledNormL2",
+    "UncertaintyWeight",
+    "fir_ltv_l2_bound",
+    "fit_uncertainty_weight",
+    "max_beta_l2",
+    "max_beta_linf_blocks",
+    "max_beta_linf_structured",
+    "scaled_norm_l2",
+    "project_spectral_ball",
     "BetaResult",
     "Certificate",
     "KnownDeltaResult",
