@@ -279,7 +279,7 @@ class CampaignReport:
     @property
     def findings(self) -> list[str]:
         """Every finding, prefixed by the case that produced it (reproducible by its seed)."""
-        out = []
+        out: list[str] = []
         for r in self.results:
             tag = f"{r.spec.category}#{r.spec.index} (seed {r.spec.seed})"
             out.extend(f"{tag}: {f}" for f in r.findings)

@@ -130,15 +130,26 @@ class Certificate:
 
         The scaled row sums are recomputed from ``N_upper``, ``delta``, ``beta`` and the
         D-scales and rounded up by ``gamma_n``; the claim holds if they stay ``< 1``. With
-        ``recompute_norms`` (and ``P11`` stored) the bounds on ``N`` are recomputed from ``P11``
-        as well and the check is repeated with them, so a tampered ``N_upper`` is caught.
+        ``recompute_norms`` the bounds on ``N`` are recomputed from ``P11`` as well and the check
+        is repeated with them, so a tampered ``N_upper`` is caught; a certificate without
+        ``P11`` then fails. Claims that are not claims of Theorems 1-2 fail too: negative or
+        NaN ``delta``/``beta``, D-scales that are not positive and finite, ``N_upper`` that is
+        not finite and nonnegative or does not have the shape ``(nu + nx, 2 nu)`` of ``P11``.
         """
         if not self.certified:
             return Verification(False, self.scaled_norm_upper, "certificate claims nothing")
+        bad = _invalid_claim(self)
+        if bad:
+            return Verification(False, math.inf, bad)
         gamma = _certified_scaled_norm(self.N_upper, self.nu, self.delta, self.beta,
                                        self.d_scales, self.theorem)
         if not gamma < 1.0:
             return Verification(False, gamma, f"stored data give ||P~11|| <= {gamma:.12g}, not < 1")
+        if recompute_norms and self.P11 is None:
+            return Verification(
+                False, gamma, "no P11 stored: the bounds on N cannot be recomputed (use "
+                "recompute_norms=False to check the stored data only)"
+            )
         if recompute_norms and self.P11 is not None:
             nb = linf_induced_norm(self.P11, rtol=self.norm_rtol)
             fresh = _certified_scaled_norm(nb.entrywise_upper, self.nu, self.delta, self.beta,
@@ -243,10 +254,36 @@ def _digest(body: dict[str, Any]) -> str:
     return hashlib.sha256(canon.encode()).hexdigest()
 
 
+def _invalid_claim(cert: Certificate) -> str:
+    """Why the stored numbers are not a claim of Theorem 1 or 2 at all (empty if they are)."""
+    N = np.asarray(cert.N_upper, dtype=float)
+    nu = cert.nu
+    if cert.theorem not in ("theorem1", "theorem2"):
+        return f"unknown theorem {cert.theorem!r}"
+    if not (cert.delta >= 0 and math.isfinite(cert.delta) and cert.beta >= 0):
+        return f"delta = {cert.delta!r} and beta = {cert.beta!r} must be nonnegative numbers"
+    if not all(x > 0 and math.isfinite(x) for x in cert.d_scales):
+        return f"D-scales {cert.d_scales!r} must be positive and finite"
+    if not (isinstance(nu, int | np.integer) and nu >= 1 and N.ndim == 2
+            and N.shape[0] > nu and N.shape[1] == 2 * nu):
+        return f"N_upper has shape {N.shape}, not (nu + nx, 2 nu) with nu = {nu!r}"
+    if not (np.all(np.isfinite(N)) and np.all(N >= 0)):
+        return "N_upper must be finite and entrywise nonnegative"
+    if cert.P11 is not None and (cert.P11.noutputs, cert.P11.ninputs) != N.shape:
+        return f"P11 is {cert.P11.noutputs} x {cert.P11.ninputs} but N_upper is {N.shape}"
+    return ""
+
+
 def _certified_scaled_norm(
     N: np.ndarray, nu: int, delta: float, beta: float, d: tuple[float, float], theorem: str
 ) -> float:
-    """Upper bound (rounding included) on the scaled norm from entrywise bounds ``N``."""
+    """Upper bound (rounding included) on the scaled norm from entrywise bounds ``N``.
+
+    ``inf`` unless ``delta, beta >= 0`` and the D-scales are positive and finite: Theorem 2
+    says nothing for other values, and a negative scale would make the row sums negative.
+    """
+    if not (delta >= 0 and beta >= 0 and all(x > 0 and math.isfinite(x) for x in d)):
+        return math.inf
     N = np.asarray(N, dtype=float)
     if theorem == "theorem1":
         if beta == math.inf:
