@@ -1,0 +1,301 @@
+"""Tests of the command line ``robust-oco-cert`` (robust_oco_cert.cli).
+
+Exit codes (module docstring): 0 certified / verified, 1 not certified / not verified, 2 bad
+input or error, with one line on stderr and no traceback. ``main`` is called in-process; one
+test runs the installed console script.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from scipy.signal import tf2ss
+
+from robust_oco_cert.certify import Certificate
+from robust_oco_cert.cli import load_system_file, main
+
+#: The paper's example (Section V): A, B, K of the ``output`` realization and F(z).
+PAPER = {"A": [[0.9]], "B": [[0.1]], "K": [[0.15]]}
+F_NUM, F_DEN = (0.1185, 0.1145), (1.0, -1.672, 0.9048)
+
+
+def _run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _one_line_error(err: str, *needles: str) -> None:
+    assert "Traceback" not in err
+    assert err.endswith("\n") and err.count("\n") == 1, err
+    assert err.startswith("robust-oco-cert: error: ")
+    for n in needles:
+        assert n in err
+
+
+def _paper_delta_matrices():
+    Af, Bf, Cf, Df = tf2ss(F_NUM, F_DEN)
+    return {"Delta_A": Af.tolist(), "Delta_B": Bf.tolist(), "Delta_C": Cf.tolist(),
+            "Delta_D": (Df - 1.0).tolist()}
+
+
+# ---------------------------------------------------------------------------------------------
+# certify --example
+
+
+def test_certify_example_prints_the_report(capsys):
+    code, out, err = _run(capsys, "certify", "--example", "lai-seiler")
+    assert code == 0 and err == ""
+    assert "Lai & Seiler Section V example, realization 'output'" in out
+    assert "status                      : certified" in out
+    assert "certified beta (Theorem 2)  : 0.053437" in out
+    assert "known-Delta beta            : 1.17889" in out
+
+
+def test_certify_example_not_certified_exits_1(capsys):
+    code, out, err = _run(capsys, "certify", "--example", "lai-seiler", "--realization", "scaled")
+    assert code == 1 and err == ""
+    assert "not certified" in out and "no beta >= 0 is certifiable" in out
+
+
+def test_certify_example_unstable_true_loop_exits_2(capsys):
+    # realization 'unit': K = 0.15 does not stabilise G F (examples.py); known-Delta impossible
+    code, out, err = _run(capsys, "certify", "--example", "lai-seiler", "--realization", "unit")
+    assert code == 2
+    _one_line_error(err, "does not stabilise the true plant")
+
+
+@pytest.mark.parametrize("realization,code", [("output", 0), ("scaled", 1)])
+def test_certify_json_is_strict_json(capsys, realization, code):
+    rc, out, err = _run(capsys, "certify", "--example", "lai-seiler", "--realization",
+                        realization, "--json")
+    assert rc == code and err == ""
+
+    def reject(constant):  # NaN / Infinity are not JSON (RFC 8259)
+        raise ValueError(constant)
+
+    data = json.loads(out, parse_constant=reject)
+    assert data["status"] == ("certified" if code == 0 else "not certified")
+    if code == 0:
+        assert data["beta_certified"] == pytest.approx(0.053437, abs=1e-6)
+        assert data["certificate"]["format"] == "robust_oco_cert/certificate/v1"
+        assert data["theorem1_beta"] is None  # nan -> null
+    else:
+        assert data["beta_certified"] is None and data["certificate"] is None
+
+
+def test_certify_options_method_delta_rtol(capsys):
+    betas = {}
+    for method in ("perron", "lp", "bisection"):
+        code, out, _ = _run(capsys, "certify", "--example", "lai-seiler", "--json", "--method",
+                            method, "--delta", "8.0", "--rtol", "1e-8")
+        assert code == 1  # delta = 8 > 1 / a: nothing certifiable
+        assert json.loads(out)["delta"] == 8.0
+    for method in ("perron", "lp", "bisection"):
+        code, out, _ = _run(capsys, "certify", "--example", "lai-seiler", "--json", "--method",
+                            method)
+        betas[method] = json.loads(out)["beta_certified"]
+        assert code == 0 and json.loads(out)["method"] == method
+    assert max(betas.values()) == pytest.approx(min(betas.values()), rel=1e-8)
+
+
+# ---------------------------------------------------------------------------------------------
+# --out and verify
+
+
+def test_out_then_verify(capsys, tmp_path):
+    cert = tmp_path / "cert.json"
+    code, out, _ = _run(capsys, "certify", "--example", "lai-seiler", "--out", str(cert))
+    assert code == 0 and f"certificate written to {cert}" in out
+    assert Certificate.from_json(cert.read_text()).verify()
+    code, out, err = _run(capsys, "verify", str(cert))
+    assert code == 0 and err == "" and out.startswith("verified: Certificate(certified")
+    # --out with --json writes the same kind of file
+    cert2 = tmp_path / "cert2.json"
+    assert _run(capsys, "certify", "--example", "lai-seiler", "--json", "--out", str(cert2))[0] == 0
+    assert _run(capsys, "verify", str(cert2))[0] == 0
+
+
+def test_tampered_certificate_file(capsys, tmp_path):
+    from robust_oco_cert.certify import _digest
+
+    cert = tmp_path / "cert.json"
+    assert _run(capsys, "certify", "--example", "lai-seiler", "--out", str(cert))[0] == 0
+    body = json.loads(cert.read_text())
+    # altered number, digest left alone: format error, exit 2
+    bad = dict(body, beta=body["beta"] * 1.5)
+    cert.write_text(json.dumps(bad))
+    code, _, err = _run(capsys, "verify", str(cert))
+    assert code == 2
+    _one_line_error(err, "sha256 digest")
+    # altered number with a recomputed digest: parses, fails verification, exit 1
+    body.pop("sha256")
+    body["beta"] *= 1.5
+    body["sha256"] = _digest(body)
+    cert.write_text(json.dumps(body))
+    code, out, err = _run(capsys, "verify", str(cert))
+    assert code == 1 and err == "" and out.startswith("NOT verified: stored data give")
+
+
+@pytest.mark.parametrize("content,needle", [
+    ("{not json", "not valid JSON"),
+    ('{"format": "other"}', "not a certificate"),
+    (None, "does not exist"),
+])
+def test_verify_bad_files(capsys, tmp_path, content, needle):
+    path = tmp_path / "c.json"
+    if content is not None:
+        path.write_text(content)
+    code, _, err = _run(capsys, "verify", str(path))
+    assert code == 2
+    _one_line_error(err, needle)
+
+
+# ---------------------------------------------------------------------------------------------
+# certify --system
+
+
+def test_system_json_with_delta(capsys, tmp_path):
+    path = tmp_path / "sys.json"
+    path.write_text(json.dumps({**PAPER, "delta": 1.0, "method": "lp"}))
+    code, out, err = _run(capsys, "certify", "--system", str(path))
+    assert code == 0 and err == ""
+    assert f"system file {path}" in out and "(given)" in out
+    assert "certified beta (Theorem 2)  : 7.69231" in out  # (1 - a) / (b c), a = 3/23, delta = 1
+
+
+def test_system_json_and_npz_with_Delta_agree(capsys, tmp_path):
+    dmat = _paper_delta_matrices()
+    pj = tmp_path / "sys.json"
+    pj.write_text(json.dumps({**PAPER, **dmat}))
+    pz = tmp_path / "sys.npz"
+    np.savez(pz, **{k: np.asarray(v) for k, v in {**PAPER, **dmat}.items()})
+    outs = []
+    for p in (pj, pz):
+        code, out, err = _run(capsys, "certify", "--system", str(p), "--json")
+        assert code == 0 and err == ""
+        outs.append(json.loads(out))
+    ex_code, ex_out, _ = _run(capsys, "certify", "--example", "lai-seiler", "--json")
+    for o in outs:
+        assert o["beta_certified"] == json.loads(ex_out)["beta_certified"]
+        assert o["known_delta"]["beta"] == pytest.approx(1.17889, abs=1e-5)
+
+
+def test_system_npz_with_delta(capsys, tmp_path):
+    path = tmp_path / "sys.npz"
+    np.savez(path, A=np.array([[0.9]]), B=np.array([[0.1]]), K=np.array([[0.15]]),
+             delta=np.array(1.0))
+    code, out, _ = _run(capsys, "certify", "--system", str(path))
+    assert code == 0 and "7.69231" in out
+    assert load_system_file(path)["delta"] == 1.0
+
+
+def _write(tmp_path, name, payload):
+    path = tmp_path / name
+    if isinstance(payload, str | dict) and not name.endswith(".npz"):
+        path.write_text(payload if isinstance(payload, str) else json.dumps(payload))
+    elif isinstance(payload, bytes):
+        path.write_bytes(payload)
+    else:
+        np.savez(path, **payload)
+    return path
+
+
+@pytest.mark.parametrize("name,payload,needle", [
+    ("wrong.json", {**PAPER, "delta": 1.0, "gain": 3}, "unknown keys in wrong.json: ['gain']"),
+    ("missing.json", {"A": [[0.9]], "delta": 1.0}, "lacks required keys ['B', 'K']"),
+    ("nodelta.json", PAPER, "must give delta or Delta_A..Delta_D"),
+    ("partial.json", {**PAPER, "Delta_A": [[0.5]]}, "give all of Delta_A"),
+    ("text.json", {**PAPER, "A": [["a"]], "delta": 1.0}, "A must be a numeric array"),
+    ("bool.json", {**PAPER, "delta": True}, "delta must be a numeric array; found dtype bool"),
+    ("null.json", {**PAPER, "K": None, "delta": 1.0}, "K must be a numeric array"),
+    ("vector.json", {**PAPER, "delta": [1.0, 2.0]}, "delta must be one number"),
+    ("ragged.json", {**PAPER, "A": [[0.9, 0.1], [0.2]], "delta": 1.0}, "inhomogeneous"),
+    ("nan.json", '{"A": [[NaN]], "B": [[0.1]], "K": [[0.15]], "delta": 1}', "finite"),
+    ("negative.json", {**PAPER, "delta": -1.0}, "delta must be nonnegative"),
+    ("shape.json", {**PAPER, "B": [[0.1, 0.2]], "delta": 1.0}, "K must map"),
+    ("unstable.json", {**PAPER, "K": [[-5.0]], "delta": 1.0}, "does not stabilise"),
+    ("method.json", {**PAPER, "delta": 1.0, "method": "simplex"}, "method must be one of"),
+    ("list.json", "[1, 2]", "must hold a JSON object"),
+    ("broken.json", '{"A": ', "is not valid JSON"),
+    ("object.npz", {"A": np.array([[0.9]]), "B": np.array([None], dtype=object),
+                    "K": np.array([[0.15]]), "delta": np.array(1.0)}, "Object arrays cannot"),
+    ("notzip.npz", b"this is not an npz file", "cannot read notzip.npz"),
+    ("sys.txt", "A B K", "must be .json or .npz"),
+])
+def test_malformed_system_files_exit_2_with_one_line(capsys, tmp_path, name, payload, needle):
+    path = _write(tmp_path, name, payload)
+    code, out, err = _run(capsys, "certify", "--system", str(path))
+    assert code == 2 and out == ""
+    _one_line_error(err, needle)
+
+
+def test_npy_saved_as_npz_and_missing_file(capsys, tmp_path):
+    path = tmp_path / "array.npz"
+    with open(path, "wb") as fh:
+        np.save(fh, np.eye(2))
+    code, _, err = _run(capsys, "certify", "--system", str(path))
+    assert code == 2
+    _one_line_error(err, "is not an .npz archive")
+    code, _, err = _run(capsys, "certify", "--system", str(tmp_path / "none.json"))
+    assert code == 2
+    _one_line_error(err, "does not exist")
+
+
+def test_unwritable_out_exits_2(capsys, tmp_path):
+    code, _, err = _run(capsys, "certify", "--example", "lai-seiler", "--out",
+                        str(tmp_path / "no" / "such" / "dir" / "c.json"))
+    assert code == 2
+    _one_line_error(err, "No such file or directory")
+
+
+def test_internal_errors_exit_2_not_1(capsys, monkeypatch):
+    # the package attribute robust_oco_cert.certify is the function, not the module
+    certify_module = importlib.import_module("robust_oco_cert.certify")
+
+    def broken(*args, **kwargs):
+        raise KeyError("oops")
+
+    monkeypatch.setattr(certify_module, "certify_margin", broken)
+    code, _, err = _run(capsys, "certify", "--example", "lai-seiler")
+    assert code == 2 and "Traceback" not in err and err.count("\n") == 1
+    assert err.startswith("robust-oco-cert: internal error: KeyError")
+
+
+def test_usage_errors_exit_2(capsys):
+    for argv in ([], ["certify"], ["certify", "--example", "other"],
+                 ["certify", "--example", "lai-seiler", "--system", "x.json"],
+                 ["verify"], ["certify", "--example", "lai-seiler", "--delta", "abc"]):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert "Traceback" not in err and "robust-oco-cert: error:" in err
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.startswith("robust-oco-cert 0.")
+
+
+@pytest.mark.skipif(shutil.which("robust-oco-cert") is None,
+                    reason="console script robust-oco-cert not installed on PATH")
+def test_installed_console_script(tmp_path):
+    cert = tmp_path / "c.json"
+    proc = subprocess.run(["robust-oco-cert", "certify", "--example", "lai-seiler", "--out",
+                           str(cert)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "certified beta (Theorem 2)  : 0.053437" in proc.stdout
+    proc = subprocess.run(["robust-oco-cert", "verify", str(cert)], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.startswith("verified:")
+    proc = subprocess.run(["robust-oco-cert", "certify", "--system", str(tmp_path / "x.json")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.count("\n") == 1
