@@ -294,6 +294,26 @@ def test_replaced_fields_make_verify_fail():
     assert not moved.verify()
 
 
+@pytest.mark.parametrize("change,reason", [
+    ({"beta": -1.0}, "must be nonnegative numbers"),  # a negative beta makes every row smaller
+    ({"beta": math.nan}, "must be nonnegative numbers"),
+    ({"delta": -1.0}, "must be nonnegative numbers"),
+    ({"d_scales": (-1.0, 1.0)}, "must be positive and finite"),
+    ({"d_scales": (math.inf, 1.0)}, "must be positive and finite"),
+    ({"nu": 2}, "N_upper has shape"),
+])
+def test_verify_rejects_claims_outside_theorem2(change, reason):
+    v = dataclasses.replace(_paper_certificate(), **change).verify(recompute_norms=False)
+    assert not v and reason in v.reason
+
+
+def test_verify_without_P11():
+    cert = dataclasses.replace(_paper_certificate(), P11=None)
+    assert cert.verify(recompute_norms=False)
+    v = cert.verify()
+    assert not v and "no P11 stored" in v.reason
+
+
 def test_from_json_rejects_malformed_content():
     from robust_oco_cert.certify import _digest
 
