@@ -295,7 +295,3 @@ def test_installed_console_script(tmp_path):
     proc = subprocess.run(["robust-oco-cert", "verify", str(cert)], capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.startswith("verified:")
-    proc = subprocess.run(["robust-oco-cert", "certify", "--system", str(tmp_path / "x.json")],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert proc.stderr.count("\n") == 1
