@@ -30,6 +30,7 @@ from .dscales import (
     DEFAULT_STRICTNESS,
     DSCALE_METHODS,
     BlockSums,
+    _perron_beta,
     best_scale,
     block_sums,
     largest_beta,
@@ -508,7 +509,7 @@ def max_beta(
     bs_lo = block_sums(nb.entrywise_lower, lft.nu)
     beta, s, reason = largest_beta(bs_up, delta, method=method, strictness=strictness,
                                    solver=solver)
-    top, _, _ = largest_beta(bs_lo, dl, method="perron", strictness=strictness)
+    top = _bracket_top(bs_lo, dl)
     if math.isnan(beta):
         return BetaResult(NOT_CERTIFIED, reason, math.nan, top, delta, (math.nan, 1.0), None, (),
                           method, nb)
@@ -532,6 +533,19 @@ def max_beta(
     binding = tuple(_row_name(int(i), lft.nu) for i in np.flatnonzero(rows >= rows.max() - 1e-6))
     return BetaResult(CERTIFIED, reason, beta, top, delta, (float(s), 1.0), cert, binding,
                       method, nb)
+
+
+def _bracket_top(bs_lo: BlockSums, delta_lower: float) -> float:
+    """Sup of the betas with ``inf_s ||P~11|| <= 1`` for the lower bounds of ``N``, rounded up.
+
+    Every certificate has ``||P~11|| < 1`` with ``N_upper >= N >= N_lower``, so none exceeds
+    this. Not :func:`largest_beta`: it uses ``1 - strictness`` and steps back to a verified beta,
+    both of which put the top *below* that sup (2.3e-8 relative for the paper's example, where
+    a verifiable certificate then exceeded the reported top).
+    """
+    if np.any(delta_lower * bs_lo.a1 >= 1.0):
+        return math.nan
+    return _perron_beta(bs_lo, delta_lower, 1.0) * (1.0 + 1e-14)  # a few rounded operations
 
 
 # --------------------------------------------------------------------------------------------
