@@ -118,7 +118,7 @@ def test_certified_beta_never_exceeds_the_long_horizon_truth(seed, nx, nu, frac)
     assert res.status == CERTIFIED
     assert res.beta <= truth * (1 + FP_RTOL)
     assert res.beta <= res.beta_upper * (1 + FP_RTOL)
-    assert res.beta_upper >= truth_eps * (1 - FP_RTOL)  # the bracket contains the truth
+    assert res.beta_upper >= truth * (1 - FP_RTOL)  # the bracket contains the strict sup
     assert res.beta == pytest.approx(truth_eps, rel=1e-6)
     # the claim holds for the true N at the certificate's own scale
     s = res.d_scales[0] / res.d_scales[1]
@@ -135,6 +135,14 @@ def test_paper_certificate_holds_for_the_true_impulse_response():
     s = res.d_scales[0] / res.d_scales[1]
     assert scaled_norm_by_definition(h, 1, PAPER_DELTA, res.beta, s) < 1
     assert scaled_norm_by_definition(h, 1, PAPER_DELTA, res.beta_upper * 1.001, s) > 1
+    # the top of the bracket is above the strict sup of the closed form (SPEC section 4)
+    from test_dscales import PAPER_BETA
+
+    assert res.beta < PAPER_BETA <= res.beta_upper
+    # a verifiable certificate exists just below that sup (above 1 - strictness): the top of the
+    # bracket must not be below it
+    near = certify(lft, PAPER_DELTA, PAPER_BETA * (1 - 1e-9))
+    assert near.certified and near.verify() and near.beta <= res.beta_upper
 
 
 # ---------------------------------------------------------------------------------------------

@@ -243,7 +243,7 @@ def test_paper_example_three_methods_agree_with_closed_form():
         # certified from upper bounds: at most the closed form, and within the norm rtol of it
         assert r.beta <= PAPER_BETA_EPS * (1 + FP_RTOL) < PAPER_BETA
         assert r.beta == pytest.approx(PAPER_BETA_EPS, rel=1e-9)
-        assert r.beta <= r.beta_upper
+        assert r.beta < PAPER_BETA <= r.beta_upper  # the bracket holds the strict sup
         assert set(r.binding_rows) == {"p[0]", "w_hat[0]"}
     assert round(res["perron"].beta, 6) == 0.053437  # the number in the docs
 
