@@ -1,0 +1,430 @@
+"""How conservative are the certificates? Certified beta side by side with the stability boundary.
+
+For the paper's example (realizations ``"output"`` and ``"scaled"`` of ``G = 0.1/(z - 0.9)``,
+``Delta = F - 1``) and a MIMO benchmark (a lightly damped two-mass-spring plant, 4 states, 2
+inputs, discrete LQR baseline, two independent actuator lags ``Delta = diag(Delta_1, Delta_2)``)
+it computes the largest certified ``beta`` of
+
+* Theorem 1 (unscaled small gain) in l_inf and l2,
+* Theorem 2 (scaled small gain) in l_inf (the paper's; ``certify.max_beta``) and in l2
+  (``l2cert.max_beta_l2``), with structured ``Delta`` for the MIMO plant,
+* Theorem 2 with a frequency weight ``Delta = Delta~ W`` (``l2cert.fit_uncertainty_weight``),
+* the known-``Delta`` bounds ``1/||T||_{inf->inf}`` and ``1/||T||_inf``
+  (``T = T_{w_hat <- u_oco}`` of the loop with the true plant),
+
+and compares them with two boundaries measured on the true plant: the adversarial one
+(``validate.validate_certificate``: admissible switching gain sequences, smallest diverging beta)
+and the one of the OPGD controller itself (``simulate.beta_sweep``).
+
+Units. The l_inf certificates bound the max row sum ``||M_t||_{inf->inf}`` (Theorem 3); the l2
+ones bound ``||M_LTV||_{2->2} <= sqrt(H) sup_t ||M_t||_2``. The table gives every certificate in
+both units of *per-step* gain sets: "row-sum" = the largest ``r`` such that every sequence with
+``||M_t||_{inf->inf} <= r`` is covered (l2: ``beta_2 / sqrt(H nu)``), "spectral" = the largest
+``s`` such that ``||M_t||_2 <= s`` is covered (l_inf: ``beta_inf / sqrt(nx H)``). With
+``nu = nx H = 1`` (the paper) all coincide. Boundaries are in row-sum units (the simulator and
+the validator constrain the row sum).
+
+Run headless (about a minute): ``PYTHONPATH=. python examples/conservatism_study.py [outdir]``
+(default ``docs/figures``). Prints the Markdown tables and writes ``conservatism_study.png`` and
+``conservatism_study.json`` (and ``conservatism_weights.png``: ``|Delta|``, the weights and the
+loop gains over frequency) into ``outdir``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+import warnings
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import scipy.linalg as sla  # noqa: E402
+from scipy.signal import cont2discrete  # noqa: E402
+
+from robust_oco_cert import (  # noqa: E402
+    OCOController,
+    beta_sweep,
+    build_lft,
+    closed_loop_with_delta,
+    lai_seiler,
+)
+from robust_oco_cert.certify import known_delta_beta, max_beta  # noqa: E402
+from robust_oco_cert.hinf import hinf_norm  # noqa: E402
+from robust_oco_cert.l2cert import (  # noqa: E402
+    block_diagonal,
+    fit_uncertainty_weight,
+    max_beta_l2,
+    max_beta_linf_blocks,
+)
+from robust_oco_cert.lft import Interconnection  # noqa: E402
+from robust_oco_cert.norms import linf_induced_norm  # noqa: E402
+from robust_oco_cert.systems import DiscreteSystem  # noqa: E402
+from robust_oco_cert.validate import validate_certificate  # noqa: E402
+
+#: Bisection width of the l2 certificates.
+L2_RTOL = 1e-6
+
+
+@dataclass
+class Row:
+    """One certificate (or boundary) of the table."""
+
+    label: str
+    norm: str  # "linf", "l2" or "boundary"
+    beta: float  # native units (nan: not certified)
+    row_sum: float  # covered row-sum radius
+    spectral: float  # covered spectral radius
+    note: str
+
+
+@dataclass
+class Plant:
+    """A plant of the study and its uncertainty description."""
+
+    name: str
+    lft: Interconnection
+    Delta: DiscreteSystem  # the true uncertainty (nu x nu)
+    channels: list[DiscreteSystem] | None  # independent diagonal blocks, or None (one block)
+    eta: float
+    T: int
+    betas: np.ndarray  # OPGD sweep grid (row-sum units)
+
+
+def two_mass_spring() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lightly damped two-mass-spring plant (damping 0.02), ZOH at 0.1 s, LQR (Q = I, R = I)."""
+    c = 0.02
+    Ac = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [-2, 1, -c, c], [1, -1, c, -c]], float)
+    Bc = np.array([[0, 0], [0, 0], [1, 0], [0, 1]], float)
+    A, B, *_ = cont2discrete((Ac, Bc, np.eye(4), np.zeros((4, 2))), 0.1)
+    X = sla.solve_discrete_are(A, B, np.eye(4), np.eye(2))
+    K = np.linalg.solve(np.eye(2) + B.T @ X @ B, B.T @ X @ A)
+    return A, B, K
+
+
+def actuator_delta(p: float, g: float) -> DiscreteSystem:
+    """``F - 1`` with ``F = g (1 - p) z / (z - p)``: a unit-DC-gain lag times a gain ``g``."""
+    return DiscreteSystem([[p]], [[1.0]], [[g * (1 - p) * p]], [[g * (1 - p) - 1.0]])
+
+
+def plants() -> list[Plant]:
+    out = []
+    for real in ("output", "scaled"):
+        ex = lai_seiler(real)
+        out.append(Plant(f"paper, {real}", ex.lft(), ex.Delta, None, ex.eta, 3000,
+                         np.round(np.linspace(0.05, 3.0, 60), 4)))
+    A, B, K = two_mass_spring()
+    chans = [actuator_delta(0.2, 1.0), actuator_delta(0.3, 0.9)]
+    out.append(Plant("two-mass-spring (MIMO)", build_lft(A, B, K), block_diagonal(chans), chans,
+                     1e-2, 3000, np.round(np.geomspace(0.5, 100.0, 60), 4)))
+    return out
+
+
+def units(norm: str, beta: float, nu: int, nx: int, H: int) -> tuple[float, float]:
+    """(row-sum, spectral) radii of the per-step gain sets covered by a certificate."""
+    if not math.isfinite(beta):
+        return math.nan, math.nan
+    if norm == "linf":
+        return beta, beta / math.sqrt(nx * H)
+    return beta / math.sqrt(H * nu), beta / math.sqrt(H)
+
+
+def why(c: Any) -> str:
+    """Short status of an l2 certificate: the solver-free re-check, or why it failed."""
+    if c.certified:
+        return f"re-verified without solver: {c.verify()}"
+    return "uncertainty loop alone fails" if "alone" in c.reason else c.reason
+
+
+def nan_if(not_certified: bool, beta: float) -> float:
+    return math.nan if not_certified else float(beta)
+
+
+def study(pl: Plant, H: int = 1) -> tuple[list[Row], dict[str, Any]]:
+    lft, nu, nx = pl.lft, pl.lft.nu, pl.lft.nx
+    rows: list[Row] = []
+
+    def add(label: str, norm: str, beta: float, note: str) -> None:
+        r, s = units(norm, beta, nu, nx, H)
+        rows.append(Row(label, norm, beta, r, s, note))
+
+    d_inf = linf_induced_norm(pl.Delta).upper
+    d_2 = hinf_norm(pl.Delta).upper
+    p11_inf = linf_induced_norm(lft.P11).upper
+    p11_2 = hinf_norm(lft.P11).upper
+    facts = {"delta_linf": d_inf, "delta_l2": d_2, "P11_linf": p11_inf, "P11_hinf": p11_2}
+    # Theorem 1: ||P11|| max(delta, beta) < 1
+    for norm, d, p in (("linf", d_inf, p11_inf), ("l2", d_2, p11_2)):
+        ok = d * p < 1
+        add(f"Theorem 1 ({'l_inf' if norm == 'linf' else 'l2'})", norm,
+            (1 - 1e-9) / p if ok else math.nan,
+            f"delta ||P11|| = {d * p:.3g}" + ("" if ok else " >= 1: nothing certified"))
+    # Theorem 2, one full uncertainty block
+    r = max_beta(lft, d_inf)
+    add("Theorem 2, l_inf (paper)", "linf", nan_if(r.status != "certified", r.beta),
+        f"delta = ||Delta||_1 = {d_inf:.4g}" + ("" if r.status == "certified" else
+                                                "; uncertainty loop alone fails"))
+    c2 = max_beta_l2(lft, d_2, H=H, rtol=L2_RTOL)
+    add("Theorem 2, l2", "l2", nan_if(not c2.certified, c2.beta),
+        f"delta = ||Delta||_inf = {d_2:.4g}; " + why(c2))
+    if pl.channels is not None:
+        di = [linf_induced_norm(c).upper for c in pl.channels]
+        d2i = [hinf_norm(c).upper for c in pl.channels]
+        blocks = [1] * len(pl.channels)
+        rs = max_beta_linf_blocks(lft, di, blocks=blocks)
+        add("Theorem 2, l_inf, structured", "linf", nan_if(not rs.certified, rs.beta),
+            f"delta_i = {np.round(di, 3).tolist()}, one D-scale per channel")
+        cs = max_beta_l2(lft, d2i, H=H, blocks=blocks, rtol=L2_RTOL)
+        add("Theorem 2, l2, structured", "l2", nan_if(not cs.certified, cs.beta),
+            f"delta_i = {np.round(d2i, 3).tolist()}; " + why(cs))
+        wi = [fit_uncertainty_weight(c, norm="linf") for c in pl.channels]
+        w2 = [fit_uncertainty_weight(c, norm="l2") for c in pl.channels]
+        rw = max_beta_linf_blocks(lft, 1.0, blocks=blocks, weight=wi)
+        cw = max_beta_l2(lft, 1.0, H=H, blocks=blocks, weight=w2, rtol=L2_RTOL)
+        add("Theorem 2, l_inf, structured + weight", "linf", nan_if(not rw.certified, rw.beta),
+            "minimum-phase W_i with ||Delta_i/W_i||_1 <= 1")
+        add("Theorem 2, l2, structured + weight", "l2", nan_if(not cw.certified, cw.beta),
+            "minimum-phase W_i, |W_i| = |Delta_i|; " + why(cw))
+    else:
+        loop_pq = lft.block("p", "q")
+        for kind, tag in (("first_order", "1st-order weight"), ("minimum_phase", "weight")):
+            wi = fit_uncertainty_weight(pl.Delta, kind=kind, norm="linf", loop=loop_pq)
+            w2 = fit_uncertainty_weight(pl.Delta, kind=kind, norm="l2", loop=loop_pq)
+            rw = max_beta_linf_blocks(lft, 1.0, weight=wi)
+            cw = max_beta_l2(lft, 1.0, H=H, weight=w2, rtol=L2_RTOL)
+            add(f"Theorem 2, l_inf + {tag}", "linf", nan_if(not rw.certified, rw.beta),
+                f"{kind} W, ||Delta/W||_1 <= 1" + ("" if rw.certified else
+                                                    "; uncertainty loop alone fails"))
+            add(f"Theorem 2, l2 + {tag}", "l2", nan_if(not cw.certified, cw.beta),
+                f"{kind} W, grid max |Delta/W| = {w2.grid_ratio_max:.4f}; " + why(cw))
+    # known Delta
+    kd = known_delta_beta(lft, pl.Delta)
+    add("known Delta, l_inf: 1/||T||_1", "linf", kd.beta,
+        "exact for LTV operators of l_inf gain <= beta (Khammash-Pearson)")
+    T = closed_loop_with_delta(lft, pl.Delta).T
+    hT = hinf_norm(T)
+    add("known Delta, l2: 1/||T||_inf", "l2", (1 - 1e-9) / hT.upper,
+        "exact for LTV operators of l2 gain <= beta")
+    # boundaries (row-sum units)
+    certified = [r.row_sum for r in rows if math.isfinite(r.row_sum)]
+    best = max(certified)
+    v = validate_certificate(lft, beta=best, Delta=pl.Delta, H=H, T=1500, search_above=True)
+    s = v.search
+    assert s is not None and v.passed, "a certified beta was broken by an admissible sequence"
+    adv = s.upper if s.upper is not None else math.nan
+    rows.append(Row("adversarial switching gains (validate)", "boundary", adv, adv, math.nan,
+                    f"smallest diverging beta in [{s.lower:.4g}, {adv:.4g}]; "
+                    f"best certificate {best:.4g} passed"))
+    lti = constant_gain_boundary(lft, pl.Delta)
+    rows.append(Row("constant gains (LTI M)", "boundary", lti, lti, math.nan,
+                    "smallest ||M||_inf->inf of a destabilising constant M (search)"))
+    ctrl = OCOController(lft.A, lft.B, lft.baseline.gain, H=H, eta=pl.eta,
+                         Q=np.eye(nx), R=(0.1 if nu == 1 else 1.0) * np.eye(nu))
+    sw = beta_sweep(ctrl, pl.betas, plants={"true": pl.Delta}, T=pl.T)
+    div = sw.diverged[0]
+    first = float(pl.betas[div][0]) if div.any() else math.inf
+    stable_above = int(np.sum(~div & (pl.betas > first))) if div.any() else 0
+    rows.append(Row("OPGD controller (beta_sweep)", "boundary", first, first, math.nan,
+                    (f"first diverging beta on the grid (T = {pl.T}, eta = {pl.eta:g})"
+                     + (f"; {stable_above} larger grid values stay bounded" if stable_above
+                        else "")) if div.any() else
+                    f"no divergence up to {pl.betas[-1]:g} (T = {pl.T}, eta = {pl.eta:g})"))
+    facts.update({"adversarial": [s.lower, adv], "T_hinf": [hT.lower, hT.upper],
+                  "known_linf": kd.beta})
+    return rows, facts
+
+
+def constant_gain_boundary(lft: Interconnection, Delta: DiscreteSystem, n_dir: int = 400,
+                           seed: int = 0) -> float:
+    """Smallest row-sum norm of a destabilising constant gain (random directions + bisection)."""
+    loop = closed_loop_with_delta(lft, Delta)
+    S = loop.system
+    Bu = S.B[:, loop.input_slices["u_oco"]]
+    Cw = S.C[loop.output_slices["w_hat"], :]
+    rng = np.random.default_rng(seed)
+    nu, nx = lft.nu, lft.nx
+    dirs = [np.array([[1.0]]), np.array([[-1.0]])] if nu == nx == 1 else []
+    for _ in range(n_dir if not dirs else 0):
+        V = rng.normal(size=(nu, nx))
+        dirs.append(V / np.abs(V).sum(axis=1).max())
+    best = math.inf
+    for V in dirs:
+        def unstable(t: float, V: np.ndarray = V) -> bool:
+            return max(abs(np.linalg.eigvals(S.A + t * Bu @ V @ Cw))) >= 1.0
+
+        hi = 1.0
+        while not unstable(hi) and hi < 1e4:
+            hi *= 2.0
+        if hi >= 1e4:
+            continue
+        lo = 0.0
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if unstable(mid) else (mid, hi)
+        best = min(best, hi)
+    return best
+
+
+def fmt(x: float) -> str:
+    if isinstance(x, float) and math.isnan(x):
+        return "—"
+    if math.isinf(x):
+        return "∞"
+    return f"{x:.4g}"
+
+
+def table(name: str, rows: list[Row]) -> str:
+    lines = [f"### {name}", "",
+             "| certificate / boundary | norm | β (native) | row-sum units | spectral units | "
+             "note |", "|---|---|---|---|---|---|"]
+    def cell(text: str) -> str:  # Markdown: norms as ‖.‖, no bare pipes in a cell
+        return text.replace("||", "‖").replace("|", "\\|")
+
+    for r in rows:
+        lines.append(f"| {cell(r.label)} | {r.norm} | {fmt(r.beta)} | {fmt(r.row_sum)} | "
+                     f"{fmt(r.spectral)} | {cell(r.note)} |")
+    return "\n".join(lines)
+
+
+def figure(results: dict[str, list[Row]], path: Path) -> None:
+    fig, axes = plt.subplots(len(results), 1, figsize=(12.5, 4.3 * len(results)))
+    for ax, (name, rows) in zip(np.atleast_1d(axes), results.items(), strict=True):
+        certs = [r for r in rows if r.norm != "boundary"]
+        bounds = [r for r in rows if r.norm == "boundary"]
+        y = np.arange(len(certs))[::-1]
+        vals = [r.row_sum for r in certs]
+        colors = ["tab:blue" if r.norm == "linf" else "tab:orange" for r in certs]
+        finite = [v for v in vals if math.isfinite(v)]
+        floor = min(finite) / 3 if finite else 1e-3
+        ax.barh(y, [v if math.isfinite(v) else 0 for v in vals], color=colors, left=0)
+        for yi, v in zip(y, vals, strict=True):
+            ax.text(v * 1.05 if math.isfinite(v) else floor * 1.1, yi,
+                    fmt(v) if math.isfinite(v) else "not certified", va="center", fontsize=8,
+                    bbox={"facecolor": "white", "edgecolor": "none", "pad": 0.5})
+        ax.set_yticks(y, [r.label for r in certs], fontsize=8)
+        styles = ["--", ":", "-."]
+        for b, ls in zip(bounds, styles, strict=False):
+            if math.isfinite(b.row_sum):
+                ax.axvline(b.row_sum, color="k", ls=ls, lw=1.2,
+                           label=f"{b.label}: {fmt(b.row_sum)}")
+            else:
+                ax.plot([], [], color="k", ls=ls, label=f"{b.label}: none found")
+        ax.set_xscale("log")
+        ax.set_xlim(floor, 3 * max(finite + [b.row_sum for b in bounds
+                                             if math.isfinite(b.row_sum)]))
+        ax.set_xlabel("certified per-step gain radius, row-sum units ‖M_t‖∞→∞")
+        ax.set_title(name)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  title="boundaries (true plant)", title_fontsize=8)
+        ax.grid(axis="x", which="both", alpha=0.3)
+    fig.suptitle("Certified β (blue: l_inf certificates, orange: l2) vs stability boundaries "
+                 "of the true plant")
+    fig.tight_layout(rect=(0, 0, 1, 0.98))
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def weight_figure(path: Path) -> None:
+    """|Delta|, the weights and the loop gains on the unit circle (paper example, output)."""
+    from robust_oco_cert.hinf import frequency_response_sigma as sigma
+
+    ex = lai_seiler("output")
+    lft = ex.lft()
+    w = np.geomspace(1e-4, np.pi, 2000)
+    loop_pq = lft.block("p", "q")
+    curves = [
+        (sigma(ex.Delta, w), "|Δ| = |F − 1|", "k", "-"),
+        (np.full(w.shape, hinf_norm(ex.Delta).upper), "flat δ₂ = ‖Δ‖∞", "tab:gray", "--"),
+    ]
+    for kind, col in (("first_order", "tab:green"), ("minimum_phase", "tab:red")):
+        W = fit_uncertainty_weight(ex.Delta, kind=kind, norm="l2", loop=loop_pq).weight
+        curves.append((sigma(W, w), f"|W|, {kind.replace('_', '-')} (l2-normalised)", col, ":"))
+    T = closed_loop_with_delta(lft, ex.Delta).T
+    fig, ax = plt.subplots(figsize=(8.5, 4.8))
+    for y, lab, col, ls in curves:
+        ax.loglog(w, y, color=col, ls=ls, label=lab, lw=1.6)
+    ax.loglog(w, sigma(loop_pq, w), color="tab:blue", lw=1.2, label="|P_pq| (the loop Δ closes)")
+    ax.loglog(w, sigma(T, w), color="tab:orange", lw=1.2,
+              label="|T_ŵu| with the true plant (known Δ)")
+    ax.set_xlabel("frequency ω (rad/sample)")
+    ax.set_ylabel("gain")
+    ax.set_title("Paper example (output realization): |Δ| is large where the loop gain is small")
+    ax.grid(which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def check_claims(results: dict[str, list[Row]]) -> list[str]:
+    """The study's claims; each failure is returned as a message (the script then exits 1)."""
+    failed = []
+    for name, rows in results.items():
+        adv = next(r for r in rows if r.label.startswith("adversarial"))
+        by = {r.label: r for r in rows}
+        for r in rows:
+            if r.norm != "boundary" and math.isfinite(r.row_sum) and not r.row_sum < adv.row_sum:
+                failed.append(f"{name}: {r.label} = {r.row_sum:.6g} is not below the "
+                              f"adversarial boundary {adv.row_sum:.6g}")
+            if "re-verified without solver: False" in r.note:
+                failed.append(f"{name}: {r.label} failed its solver-free re-verification")
+        flat = by["Theorem 2, l2"].beta
+        weighted = [r.beta for r in rows if r.norm == "l2" and "weight" in r.label
+                    and "1st-order" not in r.label]
+        if not all(w > flat or math.isnan(flat) for w in weighted):
+            failed.append(f"{name}: the minimum-phase weight does not improve on the flat delta")
+    return failed
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("outdir", nargs="?", default="docs/figures")
+    outdir = Path(ap.parse_args().outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    results: dict[str, list[Row]] = {}
+    facts: dict[str, Any] = {}
+    for pl in plants():
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            rows, f = study(pl)
+        results[pl.name] = rows
+        facts[pl.name] = f
+        print(table(pl.name, rows))
+        print(f"\n({time.perf_counter() - t0:.1f} s; ||Delta||_1 = {f['delta_linf']:.6g}, "
+              f"||Delta||_inf = {f['delta_l2']:.6g}, ||P11||_1 = {f['P11_linf']:.6g}, "
+              f"||P11||_inf = {f['P11_hinf']:.6g})\n")
+    failed = check_claims(results)
+    paper = results["paper, output"]
+    th2 = next(r.row_sum for r in paper if r.label == "Theorem 2, l_inf (paper)")
+    robust = [r for r in paper if r.norm != "boundary" and not r.label.startswith("known")]
+    best = max(robust, key=lambda r: r.row_sum if math.isfinite(r.row_sum) else -1)
+    known = max(r.row_sum for r in paper if r.label.startswith("known"))
+    print(f"paper example (output): best robust certificate {best.label!r} = {best.row_sum:.6g}, "
+          f"{best.row_sum / th2:.3g} x the paper's l_inf Theorem 2 ({th2:.6g}); best known-Delta "
+          f"bound {known:.6g} ({known / th2:.3g} x)")
+    figure(results, outdir / "conservatism_study.png")
+    weight_figure(outdir / "conservatism_weights.png")
+    with open(outdir / "conservatism_study.json", "w") as fh:
+        json.dump({"tables": {k: [asdict(r) for r in v] for k, v in results.items()},
+                   "facts": facts,
+                   "improvement_over_linf_theorem2": best.row_sum / th2},
+                  fh, indent=1, default=lambda x: None if isinstance(x, float) else str(x))
+    print(f"wrote {outdir / 'conservatism_study.png'}, conservatism_weights.png and "
+          "conservatism_study.json")
+    if failed:
+        print("FAILED claims:\n  " + "\n  ".join(failed))
+        sys.exit(1)
+    print("all claims hold")
+
+
+if __name__ == "__main__":
+    main()
