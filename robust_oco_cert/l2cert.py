@@ -76,7 +76,7 @@ from .hinf import (
     hinf_norm,
     kyp_lmi_check,
 )
-from .lft import Interconnection
+from .lft import Interconnection, closed_loop_with_delta
 from .norms import UNIT_ROUNDOFF, linf_induced_norm
 from .systems import DiscreteSystem, as_system, series
 
@@ -93,6 +93,8 @@ __all__ = [
     "weighted_P11",
     "block_diagonal",
     "fir_ltv_l2_bound",
+    "KnownDeltaL2",
+    "known_delta_beta_l2",
     "HINF_AGREEMENT_RTOL",
     "CLARABEL_OPTIONS",
     "MAX_ZERO_RADIUS",
@@ -816,12 +818,16 @@ def scaled_norm_l2(
 
     Parameters
     ----------
-    lft, delta_l2, blocks, weight, solver
+    lft, delta_l2
         As in :func:`max_beta_l2`.
     beta : float
         Bound on ``||M_LTV||_{2->2}`` (``> 0``).
+    blocks, weight
+        As in :func:`max_beta_l2`.
     rtol : float, optional
         Relative width of the bisection bracket on ``gamma``.
+    solver
+        As in :func:`max_beta_l2`.
 
     Returns
     -------
@@ -1499,3 +1505,68 @@ def fir_ltv_l2_bound(gains: Any, H: int) -> float:
             f"gains must have shape (T, nu, nx*H) with nx*H divisible by H = {H}; found {G.shape}"
         )
     return math.sqrt(H) * float(np.max(np.linalg.norm(G, ord=2, axis=(1, 2))))
+
+
+# ============================================================================================
+# known Delta in l2
+# ============================================================================================
+
+
+@dataclass(frozen=True, eq=False)
+class KnownDeltaL2:
+    """``beta*_known = 1 / ||T_{w_hat <- u_oco}||_inf`` for the loop with the true plant (l2).
+
+    Attributes
+    ----------
+    beta : float
+        Certified: ``(1 - 1e-9) / upper(||T||_inf)``; every causal operator ``M_LTV`` with
+        ``||M_LTV||_{2->2} <= beta`` keeps the true loop l2-stable (small gain).
+    beta_upper : float
+        ``1 / lower(||T||_inf)``: above it some LTV operator of that l2 gain destabilises the
+        loop (the small-gain theorem is necessary for unstructured LTV operators); the OCO gains
+        are a smaller class, whose boundary may lie higher.
+    norm : HinfBound
+        The bracket of ``||T||_inf``.
+    loop_spectral_radius : float
+        Spectral radius of the true loop under the baseline.
+    """
+
+    beta: float
+    beta_upper: float
+    norm: HinfBound
+    loop_spectral_radius: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary."""
+        return {
+            "norm": "l2", "beta": self.beta, "beta_upper": self.beta_upper,
+            "T_hinf_lower": self.norm.lower, "T_hinf_upper": self.norm.upper,
+            "loop_spectral_radius": self.loop_spectral_radius,
+        }
+
+
+def known_delta_beta_l2(lft: Interconnection, Delta: Any) -> KnownDeltaL2:
+    """Certified ``beta`` in l2 for a *known* ``Delta(z)`` absorbed into the plant.
+
+    The l2 counterpart of :func:`robust_oco_cert.certify.known_delta_beta`: the loop of
+    :func:`~robust_oco_cert.lft.closed_loop_with_delta` with ``M_LTV`` open, and
+    ``beta = 1 / ||T_{w_hat <- u_oco}||_inf`` (certified upper bound of the H-infinity norm).
+
+    Raises
+    ------
+    UnstableSystemError
+        If the baseline does not stabilise the true plant ``G (I + Delta)``.
+
+    Examples
+    --------
+    >>> from robust_oco_cert import lai_seiler
+    >>> ex = lai_seiler()
+    >>> round(known_delta_beta_l2(ex.lft(), ex.Delta).beta, 4)
+    1.6142
+    """
+    _check_lft(lft)
+    loop = closed_loop_with_delta(lft, as_system(Delta, "Delta"))
+    hb = hinf_norm(loop.T)
+    beta = math.inf if hb.upper == 0 else (1.0 - 1e-9) / hb.upper
+    top = math.inf if hb.lower == 0 else 1.0 / hb.lower
+    return KnownDeltaL2(beta, top, hb, loop.spectral_radius)
