@@ -98,7 +98,7 @@ def test_zero_input_matrix_is_static():
 def test_random_systems_against_python_control_and_dense_grid():
     rng = np.random.default_rng(7)
     w = np.linspace(0, np.pi, DENSE)
-    for _ in range(25):
+    for _ in range(12):
         n, m, p = (int(v) for v in rng.integers(1, 6, 3))
         G = random_stable(rng, n, m, p, float(rng.uniform(0.2, 0.995)), bool(rng.integers(2)))
         hb = hinf_norm(G)

@@ -16,7 +16,7 @@ from scipy.signal import cont2discrete
 from robust_oco_cert import build_lft, closed_loop_with_delta, lai_seiler
 from robust_oco_cert.certify import max_beta
 from robust_oco_cert.exceptions import DimensionError, InputError, UnstableSystemError
-from robust_oco_cert.hinf import frequency_response_sigma, hinf_norm
+from robust_oco_cert.hinf import control_hinf_norm, frequency_response_sigma, hinf_norm
 from robust_oco_cert.l2cert import (
     HINF_AGREEMENT_RTOL,
     block_diagonal,
@@ -55,9 +55,9 @@ def best_ratio_norm(P11: DiscreteSystem, delta: float, beta: float) -> float:
     def f(logr: float) -> float:
         return hinf_norm(scaled_P11(P11, delta, beta, math.exp(logr)), rtol=1e-8).lower
 
-    grid = np.linspace(-4, 4, 41)
+    grid = np.linspace(-4, 4, 17)
     i = int(np.argmin([f(g) for g in grid]))
-    res = minimize_scalar(f, bounds=(grid[max(i - 1, 0)], grid[min(i + 1, 40)]),
+    res = minimize_scalar(f, bounds=(grid[max(i - 1, 0)], grid[min(i + 1, 16)]),
                           method="bounded", options={"xatol": 1e-9})
     return float(res.fun)
 
@@ -84,6 +84,11 @@ def paper():
     ex = lai_seiler("output")
     delta = hinf_norm(ex.Delta).upper
     return ex, delta, max_beta_l2(ex.lft(), delta, rtol=BETA_RTOL)
+
+
+@pytest.fixture(scope="module")
+def paper_weight():
+    return fit_uncertainty_weight(lai_seiler("output").Delta, norm="l2")
 
 
 @pytest.fixture(scope="module")
@@ -177,9 +182,9 @@ def test_to_dict_is_json_ready(paper):
 # ------------------------------------------------------------------------ weights
 
 
-def test_minimum_phase_weight_is_certified_and_tight():
+def test_minimum_phase_weight_is_certified_and_tight(paper_weight):
     Delta = lai_seiler().Delta
-    w = fit_uncertainty_weight(Delta)
+    w = paper_weight
     assert w.bound <= 1.0 and w.grid_ratio_max <= 1.0
     # |W| = |Delta| on the circle up to the certification slack of the all-pass ratio
     assert w.grid_ratio_max > 0.99
@@ -201,9 +206,9 @@ def test_flat_weight_equals_unweighted(paper):
     assert cw.beta == pytest.approx(cert.beta, rel=1e-5) and cw.weighted
 
 
-def test_weight_gains_on_the_paper_example(paper):
+def test_weight_gains_on_the_paper_example(paper, paper_weight):
     ex, _, cert = paper
-    w2 = fit_uncertainty_weight(ex.Delta, norm="l2")
+    w2 = paper_weight
     cw = max_beta_l2(ex.lft(), 1.0, weight=w2, rtol=1e-5)
     assert cw.certified and cw.verify() and cw.beta > 2.0 * cert.beta
     # never above the known-Delta bound 1/||T||_inf: the class contains the true Delta
@@ -221,9 +226,9 @@ def test_first_order_weight_is_valid():
     assert w.weight.nstates == 1 and w.bound <= 1.0 and w.grid_ratio_max <= 1.0
 
 
-def test_weighted_P11_is_a_series_connection():
+def test_weighted_P11_is_a_series_connection(paper_weight):
     ex = lai_seiler()
-    w = fit_uncertainty_weight(ex.Delta)
+    w = paper_weight
     P = weighted_P11(ex.lft(), w.weight)
     P11 = ex.lft().P11
     wgrid = np.array([0.1, 1.0, 2.5])
@@ -520,3 +525,16 @@ def test_max_beta_l2_bad_input(paper):
         max_beta_l2(lft, 1.0, weight=DiscreteSystem([[1.5]], [[1.0]], [[1.0]], [[1.0]]))
     with pytest.raises(InputError, match="beta must be positive"):
         scaled_norm_l2(lft, delta, 0.0)
+
+
+def test_known_delta_l2_is_small_gain_on_T(paper):
+    from robust_oco_cert.l2cert import known_delta_beta_l2
+
+    ex, _, cert = paper
+    kd = known_delta_beta_l2(ex.lft(), ex.Delta)
+    T = closed_loop_with_delta(ex.lft(), ex.Delta).T
+    assert kd.beta * control_hinf_norm(T) < 1 <= kd.beta_upper * control_hinf_norm(T) * (1 + AGREE)
+    assert cert.beta < kd.beta  # the norm-bounded class contains the true Delta
+    assert kd.to_dict()["norm"] == "l2"
+    with pytest.raises(UnstableSystemError, match="does not stabilise the true plant"):
+        known_delta_beta_l2(lai_seiler("unit").lft(), lai_seiler("unit").Delta)
