@@ -15,14 +15,23 @@ __all__ = [
     "check_nonnegative",
     "check_positive",
     "check_options",
+    "check_count",
 ]
 
 
 def as_finite_array(value: Any, name: str, *, ndim: int | None = None) -> np.ndarray:
-    """Return ``value`` as a float array, raising if it is non-numeric or not finite."""
+    """Return ``value`` as a float array, raising if it is non-numeric or not finite.
+
+    Complex input is rejected (numpy would silently drop the imaginary part), and so are
+    integers too large for a float (``OverflowError`` in numpy).
+    """
     try:
+        if np.iscomplexobj(value):
+            raise InputError(f"{name} must be real; found complex values")
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
+        if isinstance(exc, InputError):
+            raise
         raise InputError(
             f"{name} must be a real numeric array; found {type(value).__name__}"
         ) from exc
@@ -65,6 +74,8 @@ def _as_real(value: Any, name: str) -> float:
         out = float(value)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name} must be a real number; found {value!r}") from exc
+    except OverflowError as exc:  # an int beyond the float range
+        raise InputError(f"{name} must be a real number within the float range") from exc
     if math.isnan(out):
         raise InputError(f"{name} must be a real number; found NaN")
     return out
@@ -93,3 +104,26 @@ def check_options(value: str, name: str, allowed: tuple[str, ...]) -> str:
     if value not in allowed:
         raise InputError(f"{name} must be one of {allowed}; found {value!r}")
     return value
+
+
+def check_count(
+    value: Any, name: str, *, minimum: int | None = 1, maximum: int | None = None
+) -> int:
+    """Return ``value`` as an ``int``, raising unless it is an integer in ``[minimum, maximum]``.
+
+    Integral floats (``10.0``) are accepted; booleans, strings, NaN, inf and non-integral
+    numbers are not. ``maximum`` guards against sizes that cannot be allocated or run.
+    """
+    if isinstance(value, bool | np.bool_) or not isinstance(
+        value, int | np.integer | float | np.floating
+    ):
+        raise InputError(f"{name} must be an integer; found {value!r}")
+    if isinstance(value, float | np.floating) and not (math.isfinite(value)
+                                                      and float(value).is_integer()):
+        raise InputError(f"{name} must be an integer; found {value!r}")
+    out = int(value)
+    if minimum is not None and out < minimum:
+        raise InputError(f"{name} must be an integer >= {minimum}; found {out}")
+    if maximum is not None and out > maximum:
+        raise InputError(f"{name} = {out} is too large (at most {maximum})")
+    return out

@@ -75,6 +75,8 @@ ENGINES: tuple[str, ...] = ("auto", "scalar", "batch", "reference")
 DISTURBANCES: tuple[str, ...] = ("step", "sinusoid", "random")
 #: Horizon used when neither ``T`` nor a disturbance array gives one (the paper's ``T``).
 _DEFAULT_T = 1000
+#: Largest horizon (and number of disturbance values) accepted: 0.8 GB per float signal.
+MAX_T = 10**8
 
 
 # --------------------------------------------------------------------------------------------
@@ -83,13 +85,40 @@ _DEFAULT_T = 1000
 def _check_T(T: Any) -> int:
     if isinstance(T, bool) or not isinstance(T, int | np.integer) or T < 1:
         raise InputError(f"T must be an integer >= 1; found {T!r}")
+    if T > MAX_T:
+        raise InputError(
+            f"T = {T} is too large: at most {MAX_T} steps (each signal of a run would need "
+            f"{8 * (int(T) + 1) / 2**30:.3g} GiB per channel)"
+        )
     return int(T)
 
 
 def _check_nu(nu: Any) -> int:
     if isinstance(nu, bool) or not isinstance(nu, int | np.integer) or nu < 1:
         raise InputError(f"nu must be an integer >= 1; found {nu!r}")
+    if nu > MAX_T:
+        raise InputError(f"nu = {nu} channels is too large (at most {MAX_T})")
     return int(nu)
+
+
+def _check_size(T: int, nu: int) -> None:
+    if (T + 1) * nu > MAX_T:
+        raise InputError(
+            f"a disturbance of {T + 1} samples x {nu} channels is too large (at most {MAX_T} "
+            "values)"
+        )
+
+
+def _rng(seed: Any) -> np.random.Generator:
+    """``numpy.random.default_rng(seed)`` for an explicit int or Generator (None is refused)."""
+    if seed is None:
+        raise InputError("seed must be given explicitly (an int >= 0 or a numpy Generator)")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer | np.random.Generator):
+        raise InputError(f"seed must be an int >= 0 or a numpy Generator; found {seed!r}")
+    try:
+        return np.random.default_rng(seed)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"seed must be an int >= 0 or a numpy Generator; found {seed!r}") from exc
 
 
 def step_disturbance(
@@ -119,6 +148,7 @@ def step_disturbance(
     ((1001, 1), 100.0, -100.0)
     """
     T, nu = _check_T(T), _check_nu(nu)
+    _check_size(T, nu)
     a = float(as_finite_array(amplitude, "amplitude", ndim=0))
     s = T // 2 if switch is None else int(switch)
     t = np.arange(T + 1)
@@ -136,6 +166,7 @@ def sinusoid_disturbance(
     array([ 0.,  1.,  0., -1., -0.])
     """
     T, nu = _check_T(T), _check_nu(nu)
+    _check_size(T, nu)
     a = float(as_finite_array(amplitude, "amplitude", ndim=0))
     per = check_positive(period, "period")
     ph = float(as_finite_array(phase, "phase", ndim=0))
@@ -166,7 +197,8 @@ def random_disturbance(
     ((11, 1), True)
     """
     T, nu = _check_T(T), _check_nu(nu)
-    rng = np.random.default_rng(seed)
+    _check_size(T, nu)
+    rng = _rng(seed)
     s = check_positive(scale, "scale")
     return rng.uniform(-s, s, size=(T + 1, nu))
 
@@ -917,13 +949,21 @@ def beta_sweep(
     """
     ctrl = _resolve_controller(controller)
     try:
+        if np.iscomplexobj(betas):
+            raise TypeError("complex")
         b = np.array(betas, dtype=float).ravel()
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"betas must be an array of numbers; found {betas!r}") from exc
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(f"betas must be an array of numbers (real); found {betas!r}") from exc
     if b.size == 0:
         raise InputError("betas must contain at least one value")
     if np.any(np.isnan(b)) or np.any(b < 0):
         raise InputError(f"betas must be >= 0 (inf allowed) and not NaN; found {b.tolist()}")
+    if plants is not None and not isinstance(plants, Mapping):
+        raise InputError(
+            f"plants must be a mapping name -> Delta (or None); found {type(plants).__name__}"
+        )
+    if not isinstance(progress, bool):
+        raise InputError(f"progress must be True or False; found {progress!r}")
     plants = {"perfect": None} if plants is None else dict(plants)
     if not plants:
         raise InputError("plants must name at least one plant")

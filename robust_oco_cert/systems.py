@@ -11,7 +11,13 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_finite_array, as_matrix, check_nonnegative, check_positive
+from ._validation import (
+    as_finite_array,
+    as_matrix,
+    check_count,
+    check_nonnegative,
+    check_positive,
+)
 from .exceptions import ContinuousTimeError, DimensionError, InputError, UnstableSystemError
 
 __all__ = [
@@ -22,6 +28,9 @@ __all__ = [
     "series",
     "STABILITY_MARGIN",
 ]
+
+#: Largest number of floats :func:`impulse_response` allocates (2 GiB of float64).
+MAX_RESPONSE_ELEMENTS = 2**28
 
 #: ``rho(A) >= 1 - STABILITY_MARGIN`` is treated as unstable or marginally stable (SPEC section 3).
 STABILITY_MARGIN = 1e-12
@@ -156,9 +165,12 @@ def _reshape_block(value: Any, name: str, rows: int, cols: int) -> np.ndarray:
 
 def spectral_radius(A: np.ndarray) -> float:
     """Spectral radius ``max |eig(A)|`` (0 for an empty matrix)."""
-    A = np.asarray(A, dtype=float)
+    A = as_finite_array(A, "A")
     if A.size == 0:
         return 0.0
+    A = A.reshape(1, 1) if A.ndim == 0 else A
+    if A.ndim != 2 or A.shape[0] != A.shape[1]:
+        raise DimensionError(f"A must be a square matrix; found shape {A.shape}")
     return float(np.max(np.abs(np.linalg.eigvals(A))))
 
 
@@ -257,10 +269,16 @@ def impulse_response(sys: Any, n: int) -> np.ndarray:
     [0.0, 2.0, 1.0, 0.5]
     """
     G = as_system(sys)
-    n = int(n)
+    n = check_count(n, "n (number of samples)", minimum=None)
     if n < 1:
         raise InputError(f"n must be a positive number of samples; found {n}")
     nx, nu, ny = G.nstates, G.ninputs, G.noutputs
+    if n * (nx + ny) * nu > MAX_RESPONSE_ELEMENTS:
+        raise InputError(
+            f"impulse_response: n = {n} samples of a {ny} x {nu} system with {nx} states need "
+            f"about {8 * n * (nx + ny) * nu / 2**30:.3g} GiB; ask for fewer samples (the "
+            "certified norm, linf_induced_norm, stores no response)"
+        )
     h = np.empty((n, ny, nu))
     h[0] = G.D
     if n == 1:

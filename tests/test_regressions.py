@@ -14,6 +14,7 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
+import robust_oco_cert as roc
 from robust_oco_cert import Certificate, build_lft, certify, max_beta
 from robust_oco_cert.certify import _digest
 from robust_oco_cert.cli import main
@@ -92,3 +93,97 @@ def test_bug2_certificate_without_P11_does_not_verify(cert, tmp_path, capsys):
     path.write_text(text)
     assert main(["verify", str(path)]) == 1
     assert "NOT verified" in capsys.readouterr().out
+
+
+# Bug 3 (bad-input catalogue): complex numpy arrays were cast to real silently (numpy drops the
+# imaginary part with a ComplexWarning), so linf_induced_norm of x+ = 0.9j x returned the
+# certified norm of a *different* system (A = 0). (Python lists of complex numbers were already
+# rejected.) Fix: as_finite_array rejects complex input.
+@pytest.mark.parametrize("call", [
+    lambda: roc.linf_induced_norm((np.array([[0.9j]]), [[1.0]], [[1.0]], [[0.0]])),
+    lambda: roc.DiscreteSystem([[0.5]], np.array([[1.0 + 1e-3j]]), [[1.0]], [[0.0]]),
+    lambda: roc.build_lft(np.array([[0.9 + 0.1j]]), 0.1, 0.15),
+    lambda: roc.OCOController(0.9, 0.1, 0.15, H=1, eta=1e-3, Q=1.0, R=0.1,
+                              M0=np.array([[0.5j]])),
+    lambda: roc.beta_sweep(_controller(), np.array([1.0 + 2.0j]), T=5),
+])
+def test_bug3_complex_input_is_rejected(call):
+    with pytest.raises(roc.InputError, match="complex|real"):
+        call()
+
+
+def _controller():
+    return roc.OCOController(0.9, 0.1, 0.15, H=1, eta=5e-4, Q=1.0, R=0.1, beta=1.0)
+
+
+# Bug 4 (bad-input catalogue): an int beyond the float range (10**400) raised a bare
+# OverflowError from numpy/float() in every numeric argument. Fix: InputError in
+# as_finite_array and in the scalar checks.
+@pytest.mark.parametrize("call", [
+    lambda: roc.linf_induced_norm(([[0.5]], [[10**400]], [[1.0]], [[0.0]])),
+    lambda: roc.linf_induced_norm(([[0.5]], [[1.0]], [[1.0]], [[0.0]]), rtol=10**400),
+    lambda: roc.max_beta(build_lft(0.9, 0.1, 0.15), 10**400),
+    lambda: roc.OCOController(0.9, 0.1, 0.15, H=1, eta=10**400, Q=1.0, R=0.1),
+    lambda: roc.beta_sweep(_controller(), [10**400], T=5),
+])
+def test_bug4_huge_integers_give_input_error(call):
+    with pytest.raises(roc.InputError):
+        call()
+
+
+# Bug 5 (bad-input catalogue): spectral_radius did no input check: NaN, strings, non-square
+# or ragged input raised numpy's LinAlgError/ValueError/TypeError. Fix: as_finite_array plus a
+# square check.
+@pytest.mark.parametrize("A, exc", [
+    ([[np.nan]], roc.InputError), ("abc", roc.InputError), (np.ones((2, 3)), roc.DimensionError),
+    ([[1.0, 2.0], [3.0]], roc.InputError), (None, roc.InputError),
+])
+def test_bug5_spectral_radius_checks_its_input(A, exc):
+    with pytest.raises(exc):
+        roc.spectral_radius(A)
+    assert roc.spectral_radius([[0.5, 1.0], [0.0, -0.8]]) == pytest.approx(0.8)
+
+
+# Bug 6 (bad-input catalogue): impulse_response(sys, n) used int(n): NaN/None/objects raised
+# foreign errors, "10" and 2.5 were accepted (as 10 and 2), and n = 10**12 died with a
+# MemoryError after trying to allocate 7 TiB. Fix: check_count and a size limit.
+@pytest.mark.parametrize("n, match", [
+    (float("nan"), "integer"), (None, "integer"), ("10", "integer"), (2.5, "integer"),
+    (True, "integer"), (10**12, "GiB"),
+])
+def test_bug6_impulse_response_length(n, match):
+    with pytest.raises(roc.InputError, match=match):
+        roc.impulse_response(([[0.5]], [[1.0]], [[1.0]], [[0.0]]), n)
+    assert roc.impulse_response(([[0.5]], [[1.0]], [[1.0]], [[0.0]]), 3.0).shape == (3, 1, 1)
+
+
+# Bug 7 (bad-input catalogue): simulate/beta_sweep/*_disturbance with T = 10**15 died with a
+# MemoryError (7 PiB); random_disturbance with seed NaN, "abc", -1 or 0.5 raised numpy's
+# TypeError/ValueError, and seed=None silently drew unseeded (irreproducible) randomness.
+# Fix: a horizon limit (simulate.MAX_T) and an explicit seed check.
+@pytest.mark.parametrize("call, match", [
+    (lambda: roc.step_disturbance(10**15), "too large"),
+    (lambda: roc.random_disturbance(10**15, seed=0), "too large"),
+    (lambda: roc.simulate(_controller(), T=10**15), "too large"),
+    (lambda: roc.beta_sweep(_controller(), [0.0], T=10**15), "too large"),
+    (lambda: roc.random_disturbance(10, seed=float("nan")), "seed"),
+    (lambda: roc.random_disturbance(10, seed="abc"), "seed"),
+    (lambda: roc.random_disturbance(10, seed=-1), "seed"),
+    (lambda: roc.random_disturbance(10, seed=0.5), "seed"),
+    (lambda: roc.random_disturbance(10, seed=None), "explicitly"),
+    (lambda: roc.simulate(_controller(), disturbance="random", T=10, seed="abc"), "seed"),
+])
+def test_bug7_horizon_and_seed_checks(call, match):
+    with pytest.raises(roc.InputError, match=match):
+        call()
+
+
+# Bug 8 (bad-input catalogue): beta_sweep(plants=...) with a string, list or number raised
+# TypeError/ValueError from dict(); progress="no" was accepted as True.
+@pytest.mark.parametrize("kwargs, match", [
+    ({"plants": "abc"}, "mapping"), ({"plants": [1.0, 2.0]}, "mapping"),
+    ({"plants": 3.0}, "mapping"), ({"progress": "no"}, "progress"),
+])
+def test_bug8_beta_sweep_argument_types(kwargs, match):
+    with pytest.raises(roc.InputError, match=match):
+        roc.beta_sweep(_controller(), [0.0, 1.0], T=5, **kwargs)
