@@ -211,6 +211,8 @@ def _gp_scale(bs: BlockSums, delta: float, beta: float, solver: str | None) -> f
 def _solve(prob: Any, solver: str | None, *, gp: bool = False) -> None:
     import cvxpy as cp
 
+    if solver is not None and not isinstance(solver, str):
+        raise InputError(f"solver must be a cvxpy solver name or None; found {solver!r}")
     name = (solver or "CLARABEL").upper()  # cvxpy's solver names are upper case
     if name not in cp.installed_solvers():
         raise InputError(

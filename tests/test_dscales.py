@@ -552,6 +552,8 @@ def test_dscales_bad_options():
         best_scale(bs, math.nan, 1.0)
     with pytest.raises(InputError, match="solver 'NOPE' is not installed"):
         largest_beta(bs, 1.0, method="lp", solver="NOPE")
+    with pytest.raises(InputError, match="solver must be a cvxpy solver name or None"):
+        largest_beta(bs, 1.0, method="lp", solver=3)
     # solver names are case-insensitive, like cvxpy's own
     assert largest_beta(bs, 1.0, method="lp", solver="clarabel")[0] == pytest.approx(
         largest_beta(bs, 1.0)[0], rel=AGREE_RTOL)
