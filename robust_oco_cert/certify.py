@@ -59,6 +59,9 @@ __all__ = [
     "NOT_CERTIFIED",
 ]
 
+#: Absolute slack of the norm bracket of ``T`` in :func:`known_delta_beta`.
+KNOWN_DELTA_ATOL = 1e-12
+
 CERTIFIED = "certified"
 NOT_CERTIFIED = "not certified"
 _FORMAT = "robust_oco_cert/certificate/v1"
@@ -592,7 +595,8 @@ def known_delta_beta(
     """
     lft = _as_lft(lft)
     loop = closed_loop_with_delta(lft, as_system(Delta, "Delta"))
-    nb = linf_induced_norm(loop.T, rtol=rtol)
+    # atol: T vanishes identically for Delta = 0 with the one-step estimator (bracket [0, tiny])
+    nb = linf_induced_norm(loop.T, rtol=rtol, atol=KNOWN_DELTA_ATOL)
     beta = math.inf if nb.upper == 0 else (1.0 - strictness) / nb.upper
     top = math.inf if nb.lower == 0 else 1.0 / nb.lower
     return KnownDeltaResult(beta, top, nb, loop.spectral_radius)

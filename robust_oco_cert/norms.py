@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import check_options, check_positive
+from ._validation import check_nonnegative, check_options, check_positive
 from .exceptions import HorizonError, InputError, NumericalError
 from .systems import as_system
 
@@ -296,6 +296,7 @@ def linf_induced_norm(
     rtol: float = 1e-9,
     max_horizon: int = DEFAULT_MAX_HORIZON,
     tail: str = "common",
+    atol: float = 0.0,
 ) -> NormBound:
     """Certified bounds on the induced ``l_inf -> l_inf`` norm (peak-to-peak gain).
 
@@ -310,6 +311,10 @@ def linf_induced_norm(
     tail : {"common", "per_row"}, optional
         ``"common"``: one Stein solve per radius with ``C'C`` (bounds every row at once);
         ``"per_row"``: one per output row (tighter entrywise tails, ``noutputs`` times the cost).
+    atol : float, optional
+        Absolute slack in the stopping rule ``upper - lower <= rtol * upper + atol``; needed for
+        systems whose impulse response vanishes although ``B`` and ``C`` do not (the bracket is
+        then ``[0, tiny]``). It changes when the horizon stops growing, never what is certified.
 
     Returns
     -------
@@ -320,7 +325,8 @@ def linf_induced_norm(
     Raises
     ------
     UnstableSystemError
-        If ``rho(A) >= 1 - 1e-12``: there is no finite induced norm.
+        If ``rho(A) >= 1 - 1e-12``: there is no finite induced norm. (When ``B = 0`` or
+        ``C = 0`` the impulse response is ``D`` alone and ``|D|`` is returned, whatever ``A``.)
     HorizonError
         If ``rtol`` is not reached within ``max_horizon`` (the message estimates the horizon
         needed).
@@ -343,6 +349,7 @@ def linf_induced_norm(
         raise InputError(f"max_horizon must be a positive integer; found {max_horizon!r}")
     max_horizon = int(horizon_value)
     check_options(tail, "tail", ("common", "per_row"))
+    atol = check_nonnegative(atol, "atol")
     A, B, C, D = G.A, G.B, G.C, G.D
     nx, nu, ny = G.nstates, G.ninputs, G.noutputs
     absD = np.abs(D)
@@ -382,18 +389,18 @@ def linf_induced_norm(
         lower_e = np.maximum(s - margin - _gamma(4) * (s + margin), 0.0)
         upper_e = _inflate(s + tailb + margin, 6)
         lo, up = _row_max(lower_e, nu, down=True), _row_max(upper_e, nu, down=False)
-        if up - lo <= rtol * up:
+        if up - lo <= rtol * up + atol:
             return _finish(lower_e, upper_e, tailb, margin, k + 1, rho, rtol, nu)
         tail_part = _row_max(tailb, nu, down=False)
         margin_part = _row_max(margin, nu, down=False)
-        if margin_part > 0.25 * rtol * up and tail_part < 0.1 * margin_part:
+        if margin_part > 0.25 * (rtol * up + atol) and tail_part < 0.1 * margin_part:
             raise NumericalError(
                 f"the floating-point margin ({margin_part:.3g}, relative {margin_part / up:.2g}) "
                 f"alone exceeds what rtol = {rtol:g} allows at horizon {k + 1}; a longer horizon "
                 f"cannot help: use rtol >= {4 * margin_part / up:.2g}"
             )
         if k + 1 >= max_horizon:
-            excess = (up - lo) / max(rtol * up, np.finfo(float).tiny)
+            excess = (up - lo) / max(rtol * up + atol, np.finfo(float).tiny)
             # the gap decays like rho^k; a factor 4 of headroom covers the slower decay of
             # the tail bound and the growth of the margin, so that the advice is sufficient
             needed = k + 1 + math.ceil(math.log(4.0 * max(excess, 1.0)) / -decay)

@@ -40,7 +40,6 @@ from robust_oco_cert import (
     DimensionError,
     InputError,
     NotStabilizingError,
-    NumericalError,
     SolverError,
     UnstableSystemError,
     build_lft,
@@ -457,15 +456,13 @@ def test_known_static_delta_mimo_against_simulation():
     assert kd.beta == pytest.approx(1 / norm, rel=1e-8)
 
 
-@pytest.mark.xfail(strict=True, raises=NumericalError,
-                   reason="linf_induced_norm cannot certify a norm that is exactly 0 to a relative "
-                   "rtol (T = 0 for Delta = 0 has nonzero B, C); reported to the lead")
-def test_known_delta_zero_gives_infinite_beta():
-    # Delta = 0 (the perfect model): w_hat <- u_oco of the loop is identically zero, so every
-    # beta passes the known-Delta small-gain test
+def test_known_delta_zero_gives_a_huge_certified_beta():
+    # Delta = 0 (the perfect model): w_hat <- u_oco of the loop vanishes identically, but only
+    # its floating-point bracket [0, tiny] is certified, so beta is huge and finite, the top inf
     ex, lft = _paper()
     kd = known_delta_beta(lft, 0.0)
-    assert kd.beta == math.inf and kd.norm.lower == 0
+    assert kd.norm.lower == 0 and 0 < kd.norm.upper < 1e-12
+    assert 1e12 < kd.beta < math.inf and kd.beta_upper == math.inf
 
 
 def test_known_delta_that_destabilises_raises():
