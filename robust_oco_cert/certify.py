@@ -676,6 +676,9 @@ class MarginReport:
     norm_bound: NormBound = field(repr=False)
     lft: Interconnection = field(repr=False)
     method: str = "perron"
+    norm: str = "linf"
+    l2: Any = field(default=None, repr=False)
+    H: int = 1
 
     @property
     def certified(self) -> bool:
@@ -700,10 +703,14 @@ class MarginReport:
             "N_lower": self.norm_bound.entrywise_lower.tolist(),
             "N_upper": self.norm_bound.entrywise_upper.tolist(),
             "method": self.method,
+            "norm": self.norm,
             "certificate": None if self.certificate is None else self.certificate.to_dict(),
+            "l2": None if self.l2 is None else self.l2.to_dict(),
         }
 
     def __str__(self) -> str:
+        if self.norm == "l2":
+            return self._str_l2()
         def f(x: float) -> str:
             return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.6g}"
 
@@ -740,6 +747,35 @@ class MarginReport:
         return "\n".join(lines)
 
 
+    def _str_l2(self) -> str:
+        def f(x: float) -> str:
+            return "n/a" if math.isnan(x) else f"{x:.6g}"
+
+        c = self.l2
+        lines = [
+            "robust_oco_cert margin report (induced l2 norm, Theorem 2 of Lai & Seiler, KYP LMI)",
+            f"  status                      : {self.status}"
+            + (f" -- {self.reason}" if self.reason else ""),
+            f"  uncertainty bound delta     : {f(self.delta)}  ({self.delta_source}; H-inf norm)",
+            f"  certified ||M_LTV||_2->2    : {f(self.beta)}",
+        ]
+        if self.certified:
+            lines += [
+                f"  per-step bound ||M_t||_2    : {f(c.beta_step)}  (= beta / sqrt(H), H = "
+                f"{self.H}; impose with project_spectral_ball)",
+                f"  SDP infeasible from         : {f(c.beta_infeasible)}  (solver's claim, "
+                "not certified)",
+                f"  D-scales (d_Delta, d_M)     : {np.round(c.d_scales, 6).tolist()}",
+                f"  verified without solver     : {bool(c.verify())}",
+            ]
+        if self.known_delta is not None:
+            kd = self.known_delta.beta
+            lines.append(f"  known-Delta beta (l2)       : {f(kd)}  (1/||T||_inf)")
+        lines.append("  units: l2 bounds are on ||M_LTV||_2->2; the l-inf report bounds the row "
+                     "sums ||M_t||_inf->inf (they coincide when nu = nx*H = 1).")
+        return "\n".join(lines)
+
+
 def certify_margin(
     A: Any,
     B: Any,
@@ -752,6 +788,8 @@ def certify_margin(
     solver: str | None = None,
     rtol: float = 1e-9,
     strictness: float = DEFAULT_STRICTNESS,
+    norm: str = "linf",
+    H: int = 1,
 ) -> MarginReport:
     """Certify how large the learned OCO gains may be: the one-call API.
 
@@ -771,6 +809,15 @@ def certify_margin(
         Default: the one-step reconstruction eq. (what).
     method : {"perron", "lp", "bisection"}
         How the largest ``beta`` is found (all agree; see :mod:`~robust_oco_cert.dscales`).
+    norm : {"linf", "l2"}
+        ``"linf"``: the paper's induced l-inf version (``delta`` bounds ``||Delta||_{inf->inf}``,
+        ``beta`` bounds the row sums of every ``M_t``). ``"l2"``: the induced l2 version by a KYP
+        LMI (:func:`~robust_oco_cert.l2cert.max_beta_l2`; ``delta`` bounds the H-infinity norm
+        of ``Delta``, ``beta`` bounds ``||M_LTV||_{2->2}``, i.e. ``||M_t||_2 <= beta/sqrt(H)``).
+        The numbers differ because the norms of ``Delta`` and ``P11`` differ (for the paper's
+        ``F - 1``: 7.33 in l-inf, 5.30 in H-infinity).
+    H : int
+        FIR length of the OCO gains (used by ``norm="l2"`` for the per-step bound).
 
     Examples
     --------
@@ -781,9 +828,12 @@ def certify_margin(
     ('certified', 0.0534, 1.1789)
     """
     check_options(method, "method", DSCALE_METHODS)
+    check_options(norm, "norm", ("linf", "l2"))
     if delta is None and Delta is None:
         raise InputError("give delta (a bound on ||Delta||_inf->inf) or Delta (the uncertainty)")
     lft = build_lft(A, B, K, estimator=estimator)
+    if norm == "l2":
+        return _certify_margin_l2(lft, delta, Delta, H, rtol)
     known = None
     delta_lower = None
     if Delta is not None:
@@ -811,3 +861,33 @@ def certify_margin(
     return MarginReport(res.status, res.reason, res.beta, res.beta_upper, delta, source,
                         res.d_scales, res.binding_rows, res.certificate, t1, known, nb, lft,
                         method)
+
+
+def _certify_margin_l2(
+    lft: Interconnection, delta: float | None, Delta: Any, H: int, rtol: float
+) -> MarginReport:
+    """``certify_margin(norm="l2")``: Theorem 2 in l2 (KYP LMI) and the known-Delta l2 bound."""
+    from .hinf import hinf_norm
+    from .l2cert import known_delta_beta_l2, max_beta_l2
+
+    known = None
+    if Delta is not None:
+        Dsys = as_system(Delta, "Delta")
+        hb = hinf_norm(Dsys)
+        if delta is None:
+            delta, source = hb.upper, "certified upper bound of ||Delta||_inf (H-inf)"
+        else:
+            delta = check_nonnegative(delta, "delta")
+            if delta < hb.lower:
+                raise InputError(f"delta = {delta!r} is below ||Delta||_H-inf >= {hb.lower:.9g}")
+            source = "given (checked against Delta)"
+        known = known_delta_beta_l2(lft, Dsys)
+    else:
+        delta = check_nonnegative(delta, "delta")
+        source = "given"
+    res = max_beta_l2(lft, delta, H=H)
+    nb = linf_induced_norm(lft.P11, rtol=rtol)
+    beta = res.beta if res.certified else math.nan
+    d = (float(res.d_scales[0]), float(res.d_scales[-1])) if res.certified else (math.nan, 1.0)
+    return MarginReport(res.status, res.reason, beta, res.beta_infeasible, delta, source, d, (),
+                        None, math.nan, known, nb, lft, "kyp-lmi", norm="l2", l2=res, H=H)

@@ -24,6 +24,7 @@ import argparse
 import json
 import math
 import sys
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -52,7 +53,8 @@ def load_system_file(path: str | Path) -> dict[str, Any]:
         try:
             with np.load(path, allow_pickle=False) as data:
                 raw: dict[str, Any] = {k: data[k] for k in data.files}
-        except (ValueError, OSError) as exc:
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+            # EOFError: empty file; BadZipFile: truncated or corrupted archive
             raise CertificateFormatError(f"cannot read {path.name} as .npz: {exc}") from exc
         except (TypeError, AttributeError) as exc:  # a bare .npy array is no context manager
             raise CertificateFormatError(
@@ -64,6 +66,8 @@ def load_system_file(path: str | Path) -> dict[str, Any]:
             raw = json.loads(path.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise CertificateFormatError(f"{path.name} is not valid JSON: {exc}") from exc
+        except RecursionError as exc:  # hostile nesting depth
+            raise CertificateFormatError(f"{path.name}: JSON nested too deeply") from exc
         if not isinstance(raw, dict):
             raise CertificateFormatError(f"{path.name} must hold a JSON object")
     else:
@@ -122,7 +126,9 @@ def _cmd_certify(args: argparse.Namespace) -> int:
     if args.method:
         kwargs["method"] = args.method
     A, B, K = kwargs.pop("A"), kwargs.pop("B"), kwargs.pop("K")
-    report = certify_margin(A, B, K, rtol=args.rtol, **kwargs)
+    report = certify_margin(A, B, K, rtol=args.rtol, norm=args.norm, H=args.H, **kwargs)
+    if args.out and report.certificate is None and report.certified:
+        raise CertificateFormatError("--out saves l-inf certificates only; use --json for l2")
     if args.out and report.certificate is not None:
         Path(args.out).write_text(report.certificate.to_json(indent=1))
     if args.json:
@@ -210,6 +216,9 @@ def _build_parser() -> argparse.ArgumentParser:
     c.add_argument("--realization", choices=REALIZATIONS, default=DEFAULT_REALIZATION)
     c.add_argument("--delta", type=float, help="override the uncertainty bound")
     c.add_argument("--method", choices=DSCALE_METHODS)
+    c.add_argument("--norm", choices=("linf", "l2"), default="linf",
+                   help="induced norm of the certificate (l2: KYP LMI, H-inf bound of Delta)")
+    c.add_argument("--H", type=int, default=1, help="FIR length of the OCO gains (l2 units)")
     c.add_argument("--rtol", type=float, default=1e-9, help="relative gap of the norm bounds")
     c.add_argument("--json", action="store_true", help="print the report as JSON")
     c.add_argument("--out", metavar="CERT.json", help="save the certificate")
