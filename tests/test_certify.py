@@ -365,6 +365,18 @@ def _u_at(M: np.ndarray, w: np.ndarray, t: int, nx: int) -> np.ndarray:
     return M[t] @ W
 
 
+def _reachable_sup(M: np.ndarray, nx: int) -> float:
+    """Largest ``|u_t|_inf`` over inputs with ``|w|_inf <= 1`` that start at time 0 (loops)."""
+    H = M.shape[2] // nx
+    best = 0.0
+    for t in range(M.shape[0]):
+        for i in range(M.shape[1]):
+            taps = range(min(H, t + 1))  # w_{t - lag} exists only for t - lag >= 0
+            best = max(best, sum(abs(float(M[t, i, lag * nx + j])) for lag in taps
+                                 for j in range(nx)))
+    return best
+
+
 @settings(SETTINGS, max_examples=30)
 @given(seed=st.integers(0, 2**32 - 1), T=st.integers(1, 6), nu=st.integers(1, 3),
        nx=st.integers(1, 3), H=st.integers(1, 4), constant=st.booleans())
@@ -373,21 +385,24 @@ def test_theorem3_norm_and_worst_case_input(seed, T, nu, nx, H, constant):
     M = rng.normal(size=(T, nu, nx * H))
     if constant:
         M = np.broadcast_to(M[:1], M.shape).copy()
-    if T > H - 1:  # make the sup attained at a time where every tap is reachable
-        M[rng.integers(H - 1, T)] *= 3.0
     norm = fir_induced_norm(M)
     assert norm == pytest.approx(_row_sum_sup(M), rel=FP_RTOL)
     w, t0 = fir_worst_case_input(M, nx)
     assert w.shape == (t0 + 1, nx) and np.abs(w).max() == 1.0
-    u = [_u_at(M, w, t, nx) for t in range(t0 + 1)]
-    if T > H - 1:
+    peak = np.abs(_u_at(M, w, t0, nx)).max()
+    # the input attains the best any input starting at t = 0 can do ...
+    assert peak == pytest.approx(_reachable_sup(M, nx), rel=FP_RTOL)
+    # ... which is Theorem 3's sup_t ||M_t|| whenever that is attained at some t >= H - 1
+    # (always for a constant gain once T >= H)
+    if T >= H and _row_sum_sup(M[H - 1:]) == pytest.approx(norm, rel=FP_RTOL):
+        assert peak == pytest.approx(norm, rel=FP_RTOL)
+    if constant and T >= H:
         assert t0 >= H - 1
-        assert np.abs(u[t0]).max() == pytest.approx(norm, rel=FP_RTOL)  # attains the sup
     # direction (A): no input does better, e.g. random ones
     for _ in range(5):
         x = rng.uniform(-1, 1, size=(T, nx))
-        peak = max(np.abs(_u_at(M, x, t, nx)).max() for t in range(T))
-        assert peak <= norm * np.abs(x).max() * (1 + FP_RTOL)
+        worst = max(np.abs(_u_at(M, x, t, nx)).max() for t in range(T))
+        assert worst <= norm * np.abs(x).max() * (1 + FP_RTOL)
 
 
 def test_theorem3_sup_only_before_all_taps_are_reachable():
