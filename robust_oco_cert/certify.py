@@ -592,6 +592,14 @@ def known_delta_beta(
 
     Raises :class:`~robust_oco_cert.UnstableSystemError` if the baseline does not stabilise
     the true plant ``G (I + Delta)``.
+
+    Examples
+    --------
+    >>> from robust_oco_cert import lai_seiler
+    >>> ex = lai_seiler()
+    >>> kd = known_delta_beta(ex.lft(), ex.Delta)   # the paper's F - 1
+    >>> round(kd.beta, 4), kd.beta <= kd.beta_upper
+    (1.1789, True)
     """
     lft = _as_lft(lft)
     loop = closed_loop_with_delta(lft, as_system(Delta, "Delta"))
@@ -622,6 +630,12 @@ def fir_induced_norm(M_seq: Any) -> float:
 
     ``M_seq`` has shape ``(T, nu, nx*H)`` (or one ``(nu, nx*H)`` gain): ``M_seq[t]`` is the
     stacked ``[M_t^[0] ... M_t^[H-1]]`` of eq. (stackedM).
+
+    Examples
+    --------
+    >>> M = [[[0.5, -0.25]], [[1.0, 0.5]]]   # T = 2 steps, nu = nx = 1, H = 2
+    >>> fir_induced_norm(M)
+    1.5
     """
     M = _as_gain_sequence(M_seq)
     return float(max(induced_inf_norm(Mt) for Mt in M))

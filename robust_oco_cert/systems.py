@@ -164,7 +164,13 @@ def _reshape_block(value: Any, name: str, rows: int, cols: int) -> np.ndarray:
 
 
 def spectral_radius(A: np.ndarray) -> float:
-    """Spectral radius ``max |eig(A)|`` (0 for an empty matrix)."""
+    """Spectral radius ``max |eig(A)|`` (0 for an empty matrix).
+
+    Examples
+    --------
+    >>> spectral_radius([[0.5, 1.0], [0.0, -0.8]])
+    0.8
+    """
     A = as_finite_array(A, "A")
     if A.size == 0:
         return 0.0
@@ -295,7 +301,14 @@ def impulse_response(sys: Any, n: int) -> np.ndarray:
 
 
 def series(first: Any, second: Any) -> DiscreteSystem:
-    """Series connection ``second @ first`` (``first`` acts on the input, in state space)."""
+    """Series connection ``second @ first`` (``first`` acts on the input, in state space).
+
+    Examples
+    --------
+    >>> S = series(([[0.5]], [[1.0]], [[1.0]], [[0.0]]), 2.0)   # 2 / (z - 0.5)
+    >>> impulse_response(S, 3)[:, 0, 0].tolist()
+    [0.0, 2.0, 1.0]
+    """
     G1, G2 = as_system(first, "first"), as_system(second, "second")
     if G2.ninputs != G1.noutputs:
         raise DimensionError(
