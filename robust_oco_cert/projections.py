@@ -205,6 +205,11 @@ def _project_radial(V: np.ndarray, beta: float) -> np.ndarray:
     return V * (beta / norm)
 
 
+#: Relative infeasibility ``‖M‖ ≤ β (1 + rtol)`` accepted from the cvxpy projection (solver
+#: tolerance; far above the tolerances of CVXPY_SOLVER_OPTIONS, far below any real failure).
+_CVXPY_FEAS_RTOL = 1e-6
+
+
 @functools.lru_cache(maxsize=32)
 def _cvxpy_problem(
     rows: int, cols: int
@@ -247,7 +252,16 @@ def _project_cvxpy(V: np.ndarray, beta: float) -> np.ndarray:
             f"Clarabel returned status {problem.status!r} on the projection of a {V.shape} gain "
             f"onto the β = {beta:g} ball; use method='exact', which needs no solver"
         )
-    return np.asarray(X.value, dtype=float) * scale
+    out = np.asarray(X.value, dtype=float) * scale
+    # the solver's claim is checked: a non-finite or clearly infeasible point is refused (the
+    # OCO controller relies on ‖M_t‖ ≤ β, which is what a β certificate covers)
+    if not np.all(np.isfinite(out)) or induced_inf_norm(out) > beta * (1 + _CVXPY_FEAS_RTOL):
+        raise SolverError(
+            f"Clarabel reported an optimal projection onto the β = {beta:g} ball that is not "
+            f"in it (‖M‖ = {induced_inf_norm(out) if np.all(np.isfinite(out)) else math.nan:g})"
+            "; use method='exact', which needs no solver"
+        )
+    return out
 
 
 def project_linf_ball(M: Any, beta: float, *, method: str = "exact") -> np.ndarray:

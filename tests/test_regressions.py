@@ -187,3 +187,45 @@ def test_bug7_horizon_and_seed_checks(call, match):
 def test_bug8_beta_sweep_argument_types(kwargs, match):
     with pytest.raises(roc.InputError, match=match):
         roc.beta_sweep(_controller(), [0.0, 1.0], T=5, **kwargs)
+
+
+# Bug 9 (bad-input catalogue, solver-failure injection): project_linf_ball(method="cvxpy")
+# returned whatever the solver reported as optimal -- NaN, or a point with ||M|| = 9 for
+# beta = 1. An OCO controller with projection="cvxpy" would then run gains outside the ball
+# its beta certificate covers, silently. Fix: the result is checked (finite, ||M|| <= beta up
+# to a relative 1e-6) and a SolverError is raised otherwise.
+@pytest.mark.parametrize("bad", [np.nan, 3e12, -3.0])
+def test_bug9_cvxpy_projection_checks_the_solver(bad, monkeypatch):
+    real = cp.Problem.solve
+
+    def broken(self, *args, **kwargs):
+        real(self, *args, **kwargs)
+        for v in self.variables():
+            v.save_value(np.full(v.shape, bad))
+
+    monkeypatch.setattr(cp.Problem, "solve", broken)
+    V = np.array([[3.0, -1.0, 0.5], [0.2, 0.1, -0.1]])
+    with pytest.raises(roc.SolverError, match="not in it"):
+        roc.project_linf_ball(V, 1.0, method="cvxpy")
+    ctrl = roc.OCOController(np.diag([0.5, 0.5, 0.5]), np.eye(3)[:, :2], np.zeros((2, 3)), H=1,
+                             eta=1e-3, Q=np.eye(3), R=np.eye(2), beta=1.0, projection="cvxpy")
+    with pytest.raises(roc.SolverError):
+        ctrl.project(V)
+
+
+# Bug 10 (bad-input catalogue): the CLI reported an empty or truncated .npz system file
+# (EOFError, zipfile.BadZipFile) and a deeply nested JSON system file (RecursionError) as an
+# "internal error". Fix: load_system_file turns them into CertificateFormatError.
+@pytest.mark.parametrize("name, content", [
+    ("s.npz", b""),
+    ("s.npz", b"PK\x03\x04" + b"\x00" * 30),
+    ("s.json", ("[" * 100_000 + "]" * 100_000).encode()),
+])
+def test_bug10_cli_broken_system_files(name, content, tmp_path, capsys):
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(roc.CertificateFormatError):
+        roc.cli.load_system_file(path)
+    assert main(["certify", "--system", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "internal error" not in err and "Traceback" not in err
