@@ -162,6 +162,8 @@ def best_scale(
         target = gamma * (1 + 1e-12) if gamma > 0 else 1e-12 * scaled_norm(bs, delta, beta, 1.0)
         s_lo, s_hi = _scale_interval(bs, delta, beta, target)
         s = _pick_scale(s_lo, s_hi) if s_lo <= s_hi else max(s_lo, np.finfo(float).tiny)
+        if not 0 < s < math.inf:  # subnormal data (beta ~ 1e-320) underflow the interval
+            s = 1.0
     return s, scaled_norm(bs, delta, beta, s)
 
 

@@ -461,6 +461,15 @@ def test_best_scale_when_the_infimum_is_not_attained():
         assert val == pytest.approx(0.3) and 0 < s < math.inf
 
 
+def test_best_scale_with_subnormal_beta_is_finite():
+    # delta = 0, beta = 5e-324: the interval endpoints underflow; the scale must stay in (0, inf)
+    nb = linf_induced_norm(lai_seiler().lft().P11)
+    bs = block_sums(nb.entrywise_upper, 1)
+    for m in ("perron", "bisection"):
+        s, val = best_scale(bs, 0.0, 5e-324, method=m)
+        assert 0 < s < math.inf and val < 1e-300
+
+
 # ---------------------------------------------------------------------------------------------
 # independent brute force over s and beta
 
