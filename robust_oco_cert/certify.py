@@ -201,6 +201,8 @@ class Certificate:
             body = json.loads(text)
         except (json.JSONDecodeError, TypeError) as exc:
             raise CertificateFormatError(f"certificate is not valid JSON: {exc}") from exc
+        except RecursionError as exc:  # hostile nesting depth
+            raise CertificateFormatError("certificate JSON is nested too deeply") from exc
         if not isinstance(body, dict) or body.get("format") != _FORMAT:
             raise CertificateFormatError(f"not a certificate: expected format {_FORMAT!r}")
         digest = body.pop("sha256", None)
@@ -222,7 +224,7 @@ class Certificate:
                           check_positive(body["d_scales"][1], "d2", allow_inf=False)),
                 scaled_norm_upper=float(body["scaled_norm_upper"]),
                 N_upper=N,
-                nu=int(body["nu"]),
+                nu=_count(body["nu"], "nu"),
                 strictness=float(body["strictness"]),
                 P11=P11,
                 norm_rtol=float(body["norm_rtol"]),
@@ -237,6 +239,12 @@ class Certificate:
             f"beta={self.beta:.6g}, ||P~11|| <= {self.scaled_norm_upper:.9g}, "
             f"d2/d1={self.d_scales[1] / self.d_scales[0]:.6g})"
         )
+
+
+def _count(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise CertificateFormatError(f"{name} must be a positive integer; found {value!r}")
+    return value
 
 
 def _choice(value: Any, name: str, allowed: tuple[str, ...]) -> str:
@@ -305,6 +313,14 @@ def _certified_scaled_norm(
 # inputs
 
 
+def _check_strictness(strictness: Any) -> float:
+    out = check_positive(strictness, "strictness")
+    if out >= 1:
+        raise InputError(f"strictness must be in (0, 1) (the test is ||P~11|| <= 1 - strictness); "
+                         f"found {out!r}")
+    return out
+
+
 def _as_lft(lft: Any) -> Interconnection:
     if not isinstance(lft, Interconnection):
         raise InputError(
@@ -314,7 +330,15 @@ def _as_lft(lft: Any) -> Interconnection:
 
 
 def _norms_of(lft: Interconnection, rtol: float, norm_bound: NormBound | None) -> NormBound:
+    rtol = check_positive(rtol, "rtol")
+    if rtol >= 1:
+        raise InputError(f"rtol must be in (0, 1); found {rtol!r}")
     if norm_bound is not None:
+        if not isinstance(norm_bound, NormBound):
+            raise InputError(
+                "norm_bound must be the NormBound of lft.P11 (from linf_induced_norm); found "
+                f"{type(norm_bound).__name__}"
+            )
         if norm_bound.entrywise_upper.shape != (lft.nu + lft.nx, 2 * lft.nu):
             raise DimensionError(
                 f"norm_bound has shape {norm_bound.entrywise_upper.shape}; expected "
@@ -502,7 +526,7 @@ def max_beta(
     """
     lft = _as_lft(lft)
     delta = check_nonnegative(delta, "delta")
-    strictness = check_positive(strictness, "strictness")
+    strictness = _check_strictness(strictness)
     dl = delta if delta_lower is None else check_nonnegative(delta_lower, "delta_lower")
     if dl > delta:
         raise InputError(f"delta_lower = {dl!r} exceeds delta = {delta!r}")
@@ -602,6 +626,7 @@ def known_delta_beta(
     (1.1789, True)
     """
     lft = _as_lft(lft)
+    strictness = _check_strictness(strictness)
     loop = closed_loop_with_delta(lft, as_system(Delta, "Delta"))
     # atol: T vanishes identically for Delta = 0 with the one-step estimator (bracket [0, tiny])
     nb = linf_induced_norm(loop.T, rtol=rtol, atol=KNOWN_DELTA_ATOL)
@@ -618,9 +643,10 @@ def _as_gain_sequence(M_seq: Any) -> np.ndarray:
     M = as_finite_array(M_seq, "M_seq")
     if M.ndim == 2:
         M = M[None]
-    if M.ndim != 3 or M.shape[0] == 0:
+    if M.ndim != 3 or 0 in M.shape:
         raise DimensionError(
-            f"M_seq must be a sequence of stacked gains, shape (T, nu, nx*H); found {M.shape}"
+            f"M_seq must be a non-empty sequence of stacked gains, shape (T, nu, nx*H); found "
+            f"{M.shape}"
         )
     return M
 

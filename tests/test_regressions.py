@@ -229,3 +229,53 @@ def test_bug10_cli_broken_system_files(name, content, tmp_path, capsys):
     assert main(["certify", "--system", str(path)]) == 2
     err = capsys.readouterr().err
     assert "internal error" not in err and "Traceback" not in err
+
+
+# Bug 11 (bad-input catalogue): Certificate.from_json let a RecursionError escape on deeply
+# nested JSON ("internal error" in the CLI verify command) and read nu = 1.7 as nu = 1.
+def test_bug11_from_json_nesting_and_nu(cert):
+    with pytest.raises(roc.CertificateFormatError, match="nested"):
+        Certificate.from_json("[" * 100_000 + "]" * 100_000)
+    for nu in (1.7, "1", True, 0):
+        with pytest.raises(roc.CertificateFormatError, match="nu"):
+            Certificate.from_json(_forged_json(cert, nu=nu))
+
+
+# Bug 12 (bad-input catalogue): certify/max_beta/small_gain with a norm_bound that is not a
+# NormBound raised AttributeError, and with a norm_bound given rtol was never checked
+# (rtol = NaN, -1 or "abc" accepted).
+@pytest.mark.parametrize("kwargs, match", [
+    ({"norm_bound": "abc"}, "NormBound"), ({"norm_bound": np.ones((2, 2))}, "NormBound"),
+    ({"rtol": float("nan")}, "rtol"), ({"rtol": -1.0}, "rtol"), ({"rtol": "abc"}, "rtol"),
+    ({"rtol": 2.0}, "rtol"),
+])
+def test_bug12_norm_bound_and_rtol_are_checked(kwargs, match):
+    lft = build_lft(0.9, 0.1, 0.15)
+    kw = {"norm_bound": roc.linf_induced_norm(lft.P11), **kwargs}
+    for call in (lambda: max_beta(lft, 1.0, **kw), lambda: certify(lft, 1.0, 1.0, **kw),
+                 lambda: roc.small_gain(lft, 0.1, 0.5, **kw)):
+        with pytest.raises(roc.InputError, match=match):
+            call()
+
+
+# Bug 13 (bad-input catalogue): known_delta_beta did not check strictness (NaN, -1, 0 and inf
+# accepted: beta = (1 - strictness) / ||T|| could be negative or above 1/||T||; a string raised
+# TypeError), and max_beta answered strictness >= 1 with "not certified" instead of an input
+# error.
+@pytest.mark.parametrize("strictness", [float("nan"), -1.0, 0.0, 1.0, math.inf, "abc"])
+def test_bug13_strictness_is_checked(strictness):
+    lft = build_lft(0.9, 0.1, 0.15)
+    with pytest.raises(roc.InputError, match="strictness"):
+        roc.known_delta_beta(lft, 0.1, strictness=strictness)
+    with pytest.raises(roc.InputError, match="strictness"):
+        max_beta(lft, 1.0, strictness=strictness)
+
+
+# Bug 14 (bad-input catalogue): fir_worst_case_input on an empty gain sequence raised
+# IndexError; fir_induced_norm returned 0 for a sequence without rows or columns.
+@pytest.mark.parametrize("M", [np.zeros((0, 0)), np.zeros((2, 0, 3)), np.zeros((2, 1, 0))])
+def test_bug14_empty_gain_sequences(M):
+    with pytest.raises(roc.DimensionError, match="non-empty"):
+        roc.fir_worst_case_input(M, 1)
+    with pytest.raises(roc.DimensionError, match="non-empty"):
+        roc.fir_induced_norm(M)
