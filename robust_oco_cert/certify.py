@@ -36,7 +36,7 @@ from .dscales import (
     largest_beta,
     scaled_row_sums,
 )
-from .exceptions import CertificateFormatError, DimensionError, InputError
+from .exceptions import CertificateFormatError, DimensionError, InputError, UnstableSystemError
 from .lft import Estimator, Interconnection, build_lft, closed_loop_with_delta
 from .norms import NormBound, _gamma, linf_induced_norm
 from .projections import induced_inf_norm
@@ -875,6 +875,7 @@ def certify_margin(
     if norm == "l2":
         return _certify_margin_l2(lft, delta, Delta, H, rtol)
     known = None
+    unstable_true_loop = ""
     delta_lower = None
     if Delta is not None:
         Dsys = as_system(Delta, "Delta")
@@ -889,7 +890,10 @@ def certify_margin(
                     "Delta violates the stated bound"
                 )
             source = "given (checked against Delta)"
-        known = known_delta_beta(lft, Dsys, rtol=rtol, strictness=strictness)
+        try:
+            known = known_delta_beta(lft, Dsys, rtol=rtol, strictness=strictness)
+        except UnstableSystemError as exc:
+            unstable_true_loop = str(exc)
     else:
         delta = check_nonnegative(delta, "delta")
         source = "given"
@@ -898,7 +902,11 @@ def certify_margin(
                    delta_lower=delta_lower, norm_bound=nb)
     p11 = nb.upper
     t1 = math.nan if delta * p11 >= 1 else ((1 - strictness) / p11 if p11 > 0 else math.inf)
-    return MarginReport(res.status, res.reason, res.beta, res.beta_upper, delta, source,
+    reason = res.reason
+    if unstable_true_loop:
+        # the given Delta is destabilising at beta = 0, so Theorem 2 cannot certify it either
+        reason = (reason + "; " if reason else "") + unstable_true_loop
+    return MarginReport(res.status, reason, res.beta, res.beta_upper, delta, source,
                         res.d_scales, res.binding_rows, res.certificate, t1, known, nb, lft,
                         method)
 

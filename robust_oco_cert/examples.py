@@ -35,7 +35,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.signal import tf2ss
 
 from ._validation import check_options
 from .lft import DeltaLoop, Interconnection, build_lft, closed_loop_with_delta
@@ -200,6 +199,8 @@ def lai_seiler(realization: str = DEFAULT_REALIZATION) -> LaiSeilerExample:
     """
     check_options(realization, "realization", REALIZATIONS)
     a, b, c = _REALIZATION_DATA[realization]
+    from scipy.signal import tf2ss  # lazy: scipy.signal costs ~1 s of import time
+
     Af, Bf, Cf, Df = tf2ss(_F_NUM, _F_DEN)
     F = DiscreteSystem(Af, Bf, Cf, Df)
     Delta = DiscreteSystem(Af, Bf, Cf, Df - 1.0)

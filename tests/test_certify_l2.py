@@ -52,3 +52,12 @@ def test_cli_norm_flag(capsys):
     assert main(["certify", "--example", "lai-seiler", "--norm", "l2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["norm"] == "l2" and out["beta_certified"] > 0.5
+
+
+def test_destabilising_delta_is_not_certified_not_an_error(capsys):
+    # realization "unit": K = 0.15 does not stabilise G F; that is an answer (exit 1)
+    ex = lai_seiler("unit")
+    rep = certify_margin(ex.A, ex.B, ex.K, Delta=ex.Delta)
+    assert not rep.certified and rep.known_delta is None
+    assert "does not stabilise the true plant" in rep.reason
+    assert main(["certify", "--example", "lai-seiler", "--realization", "unit"]) == 1

@@ -63,11 +63,12 @@ def test_certify_example_not_certified_exits_1(capsys):
     assert "not certified" in out and "no beta >= 0 is certifiable" in out
 
 
-def test_certify_example_unstable_true_loop_exits_2(capsys):
-    # realization 'unit': K = 0.15 does not stabilise G F (examples.py); known-Delta impossible
+def test_certify_example_unstable_true_loop_is_not_certified(capsys):
+    # realization 'unit': K = 0.15 does not stabilise G F (examples.py): not certified, exit 1,
+    # and the report says why
     code, out, err = _run(capsys, "certify", "--example", "lai-seiler", "--realization", "unit")
-    assert code == 2
-    _one_line_error(err, "does not stabilise the true plant")
+    assert code == 1 and err == ""
+    assert "not certified" in out and "does not stabilise the true plant" in out
 
 
 @pytest.mark.parametrize("realization,code", [("output", 0), ("scaled", 1)])
