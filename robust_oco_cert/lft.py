@@ -751,6 +751,8 @@ def closed_loop_with_delta(
         raise InputError(
             f"lft must be an Interconnection from build_lft; found {type(lft).__name__}"
         )
+    if not isinstance(require_stable, bool):
+        raise InputError(f"require_stable must be True or False; found {require_stable!r}")
     D = as_system(Delta, "Delta")
     nu = lft.nu
     if D.ninputs != nu or D.noutputs != nu:

@@ -67,6 +67,9 @@ __all__ = ["IDEAL_INDICES", "OCOController"]
 #: Accepted values of ``ideal_index`` (see the module docstring).
 IDEAL_INDICES: tuple[str, ...] = ("consistent", "paper")
 
+#: Largest learning horizon accepted (the gradient costs O(H^2) per step).
+MAX_H = 100_000
+
 #: Relative tolerance of the symmetry and semidefiniteness checks on ``Q`` and ``R``.
 _SYM_RTOL = 1e-10
 
@@ -95,6 +98,11 @@ def _check_horizon(H: Any) -> int:
             raise InputError(f"H must be an integer >= 1; found {H!r}")
     if H < 1:
         raise InputError(f"H must be an integer >= 1 (the rollout has H steps); found {H}")
+    if H > MAX_H:
+        raise InputError(
+            f"H = {H} is too large (at most {MAX_H}): every step rolls out H steps and the "
+            "controller stores H powers of A - B K"
+        )
     return int(H)
 
 

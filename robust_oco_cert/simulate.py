@@ -88,7 +88,7 @@ def _check_T(T: Any) -> int:
     if T > MAX_T:
         raise InputError(
             f"T = {T} is too large: at most {MAX_T} steps (each signal of a run would need "
-            f"{8 * (int(T) + 1) / 2**30:.3g} GiB per channel)"
+            f"{(8 * (int(T) + 1)) >> 30} GiB per channel)"
         )
     return int(T)
 

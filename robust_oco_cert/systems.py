@@ -282,7 +282,7 @@ def impulse_response(sys: Any, n: int) -> np.ndarray:
     if n * (nx + ny) * nu > MAX_RESPONSE_ELEMENTS:
         raise InputError(
             f"impulse_response: n = {n} samples of a {ny} x {nu} system with {nx} states need "
-            f"about {8 * n * (nx + ny) * nu / 2**30:.3g} GiB; ask for fewer samples (the "
+            f"about {(8 * n * (nx + ny) * nu) >> 30} GiB; ask for fewer samples (the "
             "certified norm, linf_induced_norm, stores no response)"
         )
     h = np.empty((n, ny, nu))

@@ -279,3 +279,22 @@ def test_bug14_empty_gain_sequences(M):
         roc.fir_worst_case_input(M, 1)
     with pytest.raises(roc.DimensionError, match="non-empty"):
         roc.fir_induced_norm(M)
+
+
+# Bug 15 (bad-input catalogue): OCOController(H=10**15) never returned (it builds H powers of
+# A - B K in a Python loop). Fix: H is capped at oco.MAX_H with a clear message.
+def test_bug15_huge_learning_horizon_is_refused_at_once():
+    import time
+
+    t0 = time.perf_counter()
+    with pytest.raises(roc.InputError, match="too large"):
+        roc.OCOController(0.9, 0.1, 0.15, H=10**15, eta=5e-4, Q=1.0, R=0.1)
+    assert time.perf_counter() - t0 < 1.0
+
+
+# Bug 16 (bad-input catalogue): closed_loop_with_delta(require_stable="no") was taken as True
+# (any truthy object), require_stable=None as False.
+@pytest.mark.parametrize("flag", ["no", None, 1.5, [0]])
+def test_bug16_require_stable_must_be_bool(flag):
+    with pytest.raises(roc.InputError, match="require_stable"):
+        roc.closed_loop_with_delta(build_lft(0.9, 0.1, 0.15), 0.1, require_stable=flag)
