@@ -774,7 +774,7 @@ class MarginReport:
                          f"d2/d1 = {d2 / d1:.6g}")
             lines.append(f"  binding rows                : {', '.join(self.binding_rows)}")
             if self.certificate is not None:
-                lines.append(f"  ||P~11|| at certified beta : <= "
+                lines.append(f"  ||P~11|| at certified beta  : <= "
                              f"{self.certificate.scaled_norm_upper:.12g}  "
                              f"(margin {self.certificate.margin:.3g})")
         if self.known_delta is not None:
