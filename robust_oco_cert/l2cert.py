@@ -66,7 +66,13 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_finite_array, as_matrix, check_options, check_positive
+from ._validation import (
+    as_finite_array,
+    as_matrix,
+    check_count,
+    check_options,
+    check_positive,
+)
 from .exceptions import DimensionError, InputError, NumericalError, SolverError
 from .hinf import (
     HinfBound,
@@ -78,6 +84,7 @@ from .hinf import (
 )
 from .lft import Interconnection, closed_loop_with_delta
 from .norms import UNIT_ROUNDOFF, linf_induced_norm
+from .oco import MAX_H
 from .systems import DiscreteSystem, as_system, series
 
 __all__ = [
@@ -600,6 +607,8 @@ class L2Certificate:
 def _check_H(H: Any) -> int:
     if isinstance(H, bool) or not isinstance(H, int | np.integer) or H < 1:
         raise InputError(f"H must be an integer >= 1; found {H!r}")
+    if H > MAX_H:
+        raise InputError(f"H = {H} is too large (at most {MAX_H}, as for the OCO controller)")
     return int(H)
 
 
@@ -1437,9 +1446,8 @@ def fit_uncertainty_weight(
     G.check_stable("Delta")
     check_options(kind, "kind", ("minimum_phase", "first_order", "flat"))
     check_options(norm, "norm", ("l2", "linf"))
-    if int(grid_points) < 16:
-        raise InputError(f"grid_points must be >= 16; found {grid_points!r}")
-    w = np.linspace(0.0, np.pi, int(grid_points))
+    grid_points = check_count(grid_points, "grid_points", minimum=16, maximum=10**8)
+    w = np.linspace(0.0, np.pi, grid_points)
     mag = frequency_response_sigma(G, w)
     L = None if loop is None else as_system(loop, "loop")
     if kind == "flat":
@@ -1500,9 +1508,10 @@ def fir_ltv_l2_bound(gains: Any, H: int) -> float:
     G = as_finite_array(gains, "gains")
     if G.ndim == 2:
         G = G[None]
-    if G.ndim != 3 or G.shape[2] % H:
+    if G.ndim != 3 or G.shape[2] % H or 0 in G.shape:
         raise DimensionError(
-            f"gains must have shape (T, nu, nx*H) with nx*H divisible by H = {H}; found {G.shape}"
+            f"gains must have a non-empty shape (T, nu, nx*H) with nx*H divisible by H = {H}; "
+            f"found {G.shape}"
         )
     return math.sqrt(H) * float(np.max(np.linalg.norm(G, ord=2, axis=(1, 2))))
 

@@ -83,6 +83,7 @@ from ._validation import check_nonnegative, check_options, check_positive
 from .exceptions import InputError
 from .lft import DeltaLoop, Estimator, Interconnection, build_lft, closed_loop_with_delta
 from .norms import NormBound, linf_induced_norm
+from .oco import MAX_H
 from .systems import DiscreteSystem, impulse_response
 
 __all__ = [
@@ -115,6 +116,11 @@ _MAX_IMPULSE = 400
 _IMPULSE_FRACTION = 0.99
 #: Geometric factor of the search's bracketing sweep.
 _SEARCH_FACTOR = 1.5
+#: Largest horizon, number of runs per family and number of enumerated products accepted
+#: (beyond them the arrays or the enumeration would not fit in memory or time).
+MAX_T = 10**7
+MAX_RUNS = 10**5
+MAX_PRODUCTS = 10**6
 
 
 def _ro(arr: np.ndarray) -> np.ndarray:
@@ -952,9 +958,11 @@ def _search(
                           evaluations=tuple(evals), beta_max=beta_max)
 
 
-def _check_int(value: Any, name: str, minimum: int) -> int:
+def _check_int(value: Any, name: str, minimum: int, maximum: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
         raise InputError(f"{name} must be an integer >= {minimum}; found {value!r}")
+    if maximum is not None and value > maximum:
+        raise InputError(f"{name} = {value} is too large (at most {maximum})")
     return int(value)
 
 
@@ -1051,11 +1059,13 @@ def validate_certificate(
     (True, 1.1789)
     """
     beta = check_nonnegative(beta, "beta")
-    H = _check_int(H, "H", 1)
-    T = _check_int(T, "T", 100)
-    n_random = _check_int(n_random, "n_random", 1)
-    n_periodic = _check_int(n_periodic, "n_periodic", 1)
-    max_products = _check_int(max_products, "max_products", 1)
+    H = _check_int(H, "H", 1, MAX_H)
+    T = _check_int(T, "T", 100, MAX_T)
+    n_random = _check_int(n_random, "n_random", 1, MAX_RUNS)
+    n_periodic = _check_int(n_periodic, "n_periodic", 1, MAX_RUNS)
+    max_products = _check_int(max_products, "max_products", 1, MAX_PRODUCTS)
+    if not isinstance(search_above, bool):
+        raise InputError(f"search_above must be True or False; found {search_above!r}")
     growth_tol = check_positive(growth_tol, "growth_tol")
     search_rtol = check_positive(search_rtol, "search_rtol")
     fams = tuple(families) if not isinstance(families, str) else (families,)

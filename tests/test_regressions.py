@@ -298,3 +298,37 @@ def test_bug15_huge_learning_horizon_is_refused_at_once():
 def test_bug16_require_stable_must_be_bool(flag):
     with pytest.raises(roc.InputError, match="require_stable"):
         roc.closed_loop_with_delta(build_lft(0.9, 0.1, 0.15), 0.1, require_stable=flag)
+
+
+# Bug 17 (bad-input catalogue): l2cert -- H = 10**400 raised OverflowError (max_beta_l2,
+# certify_margin(norm="l2")), fit_uncertainty_weight took grid_points through int() (NaN, None,
+# arrays: foreign errors; "2001" and 2.5 accepted), fir_ltv_l2_bound of an empty sequence
+# returned a number.
+@pytest.mark.parametrize("call, exc", [
+    (lambda: roc.max_beta_l2(build_lft(0.9, 0.1, 0.15), 1.0, H=10**400), roc.InputError),
+    (lambda: roc.certify_margin(0.9, 0.1, 0.15, delta=1.0, norm="l2", H=10**400),
+     roc.InputError),
+    (lambda: roc.fit_uncertainty_weight(roc.lai_seiler().Delta, grid_points=float("nan")),
+     roc.InputError),
+    (lambda: roc.fit_uncertainty_weight(roc.lai_seiler().Delta, grid_points=None),
+     roc.InputError),
+    (lambda: roc.fit_uncertainty_weight(roc.lai_seiler().Delta, grid_points=2500.5),
+     roc.InputError),
+    (lambda: roc.fir_ltv_l2_bound(np.zeros((0, 0)), 1), roc.DimensionError),
+])
+def test_bug17_l2cert_argument_checks(call, exc):
+    with pytest.raises(exc):
+        call()
+
+
+# Bug 18 (bad-input catalogue): validate_certificate with T = 10**15 died with a MemoryError
+# (234 PiB), max_products = 10**400 never returned, search_above="no" was taken as True.
+@pytest.mark.parametrize("kwargs, match", [
+    ({"T": 10**15}, "too large"), ({"max_products": 10**400}, "too large"),
+    ({"n_random": 10**12}, "too large"), ({"search_above": "no"}, "search_above"),
+])
+def test_bug18_validate_certificate_limits(kwargs, match):
+    base = {"beta": 0.5, "delta": 0.5, "T": 200, "n_random": 2, "n_periodic": 1,
+            "max_products": 16, "search_above": False}
+    with pytest.raises(roc.InputError, match=match):
+        roc.validate_certificate(0.9, 0.1, 0.15, **{**base, **kwargs})
