@@ -183,6 +183,10 @@ def _bisect_gamma(bs: BlockSums, delta: float, beta: float) -> float:
     return hi
 
 
+#: The geometric program keeps ``1e-100 <= s <= 1e100`` (see :func:`_gp_scale`).
+_GP_SCALE_BOX = 1e100
+
+
 def _gp_scale(bs: BlockSums, delta: float, beta: float, solver: str | None) -> float:
     """Best scale by cvxpy's geometric-programming mode (posynomial row sums)."""
     import cvxpy as cp
@@ -200,6 +204,10 @@ def _gp_scale(bs: BlockSums, delta: float, beta: float, solver: str | None) -> f
             cons.append(sum(terms) / gamma <= 1)
     if not any(v.id == s.id for c in cons for v in c.variables()):
         return 1.0  # no row depends on s (the solver would leave s.value = None)
+    # where the infimum is only approached (delta = 0, vanishing rows) the optimal log s runs
+    # off to infinity and exp() overflows to s = inf: keep s in a box, which changes the
+    # optimal value by nothing measurable (terms b / s at s = 1e100 are below any row sum)
+    cons += [s <= _GP_SCALE_BOX, s >= 1.0 / _GP_SCALE_BOX]
     prob = cp.Problem(cp.Minimize(gamma), cons)
     _solve(prob, solver, gp=True)
     if s.value is None:  # UNBOUNDED in log space: gamma -> 0 as s -> 0 or inf
@@ -207,7 +215,11 @@ def _gp_scale(bs: BlockSums, delta: float, beta: float, solver: str | None) -> f
             "the geometric program is unbounded: the scaled norm tends to 0 as s -> 0 or inf "
             "(rows of N vanish) and no best scale is attained; use method='perron'"
         )
-    return float(s.value)
+    out = float(s.value)
+    if not (0.0 < out < math.inf):
+        raise SolverError(f"the geometric program returned the scale s = {out!r}; use "
+                          "method='perron'")
+    return out
 
 
 def _solve(prob: Any, solver: str | None, *, gp: bool = False) -> None:

@@ -449,11 +449,11 @@ def test_best_scale_when_the_infimum_is_not_attained():
     # b2 = 0 and delta = 0: every row is beta b1 / s -> 0 as s -> inf (infimum 0, not attained)
     N = np.array([[0.3, 1.5], [0.2, 0.0]])
     bs = block_sums(N, 1)
-    for m in ("perron", "bisection"):
+    # the geometric program keeps s in [1e-100, 1e100] (it used to run off to s = inf, or
+    # report "unbounded"), so it answers like the solver-free methods
+    for m in DSCALE_METHODS:
         s, val = best_scale(bs, 0.0, 2.0, method=m)
         assert math.isfinite(s) and 0 <= val <= 1e-12 * scaled_norm(bs, 0.0, 2.0, 1.0)
-    with pytest.raises(SolverError, match="unbounded.*method='perron'"):
-        best_scale(bs, 0.0, 2.0, method="lp")
     # no row depends on s at all (beta = 0, no w_hat <- q): any s is best, s = 1 is returned
     N0 = np.array([[0.3, 1.5], [0.0, 0.0]])
     for m in DSCALE_METHODS:

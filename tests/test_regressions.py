@@ -332,3 +332,21 @@ def test_bug18_validate_certificate_limits(kwargs, match):
             "max_products": 16, "search_above": False}
     with pytest.raises(roc.InputError, match=match):
         roc.validate_certificate(0.9, 0.1, 0.15, **{**base, **kwargs})
+
+
+# Bug 19 (soundness campaign, lightly_damped#46, seed 2024): certify(method="lp") rejected
+# beta = 5.6e5 although max_beta certified 1.7e6 ("best D-scales give ||P~11|| <= inf"). With
+# delta = 0 the best scale is only approached (s -> inf); the geometric program's log s ran
+# off until exp() overflowed to s = inf. Fix: the GP keeps s in [1e-100, 1e100], and a
+# non-finite scale from the solver is a SolverError.
+def test_bug19_gp_scale_does_not_overflow():
+    from robust_oco_cert.dscales import best_scale, block_sums
+
+    N = np.array([[53.162806889649424, 54.162806889649424],
+                  [0.9034511444216334, 5.910326913868498e-07],
+                  [0.2811375133425051, 5.91032690554004e-07]])  # N_upper of that case's P11
+    bs = block_sums(N, 1)
+    for beta in (564356.5307644221, 1e5, 1e3):
+        s, val = best_scale(bs, 0.0, beta, method="lp")
+        ref_s, ref = best_scale(bs, 0.0, beta, method="perron")
+        assert 0 < s < math.inf and val == pytest.approx(ref, rel=1e-6)
