@@ -905,10 +905,18 @@ def _beta_bad(N_lo: np.ndarray, nu: int, delta: float) -> float | None:
 def _check_certificate_truth(
     tally: _Tally, cert: Certificate, truth: TruthBracket, nu: int, label: str
 ) -> None:
+    if not cert.certified:
+        return
     s = cert.d_scales[0] / cert.d_scales[1]
-    lo = _scaled_norm(truth.lo, nu, cert.delta, cert.beta, s)
-    hi = _scaled_norm(truth.hi, nu, cert.delta, cert.beta, s)
-    if lo >= 1.0 + 1e-15:
+    if not (0.0 < s < math.inf and cert.beta >= 0 and cert.delta >= 0):
+        tally.bad("certificate_violations",
+                  f"{label} certificate claims Theorem 2 with scale s={s!r}, beta={cert.beta!r}, "
+                  f"delta={cert.delta!r}")
+        return
+    with np.errstate(invalid="ignore", over="ignore"):
+        lo = _scaled_norm(truth.lo, nu, cert.delta, cert.beta, s)
+        hi = _scaled_norm(truth.hi, nu, cert.delta, cert.beta, s)
+    if not lo < 1.0 + 1e-15:  # NaN included
         tally.bad("certificate_violations",
                   f"{label} certificate is false: the true N gives ||P~11|| >= {lo:.15g} at "
                   f"beta={cert.beta!r}, s={s!r}")

@@ -14,6 +14,8 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from robust_oco_cert import InputError, build_lft, certify, lai_seiler, max_beta
 from robust_oco_cert import campaign as cp
@@ -112,6 +114,30 @@ def test_theorem2_beta_agrees_with_max_beta_on_lai_seiler():
     res = max_beta(lft, 1.0)
     own = theorem2_beta(res.norm_bound.entrywise_upper, 1, 1.0, 1e-9)
     assert math.isclose(res.beta, own, rel_tol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), nu=st.integers(1, 3), nx=st.integers(1, 4),
+       delta=st.floats(0.0, 2.0), bump=st.floats(0.0, 1.0))
+def test_theorem2_beta_is_monotone(seed, nu, nx, delta, bump):
+    # law: a larger N (entrywise) or a larger delta never certifies a larger beta
+    rng = np.random.default_rng(seed)
+    N = rng.uniform(0, 1, (nu + nx, 2 * nu)) * (rng.random((nu + nx, 2 * nu)) < 0.7)
+    E = bump * rng.uniform(0, 1, N.shape)
+    b, b_more = theorem2_beta(N, nu, delta, 1e-9), theorem2_beta(N + E, nu, delta, 1e-9)
+    b_delta = theorem2_beta(N, nu, delta + bump, 1e-9)
+    for other in (b_more, b_delta):
+        if math.isnan(b):  # nothing certifiable for N: nothing for a larger N or delta either
+            assert math.isnan(other)
+        elif not math.isnan(other):
+            assert other <= b * (1 + 1e-12)
+
+
+@settings(max_examples=12, deadline=None)
+@given(category=st.sampled_from(CATEGORIES), seed=st.integers(0, 2**32 - 1))
+def test_property_every_random_case_is_clean(category, seed):
+    r = run_case(CaseSpec(category, 0, seed), CampaignOptions(closed_loop=False))
+    assert r.violations == 0, r.findings
 
 
 # ---------------------------------------------------------------------------------------------
