@@ -29,7 +29,14 @@ Each *case* is a random OCO interconnection ``P`` (paper Section III-A) drawn fr
    priori bound: with ``zeta = D^{-1} [p; w_hat]`` and ``gamma = ||P~11|| < 1``,
    ``||zeta||_inf <= ||D^{-1} P12||_{inf->inf} ||d||_inf / (1 - gamma)`` (Theorem 2's proof, on
    truncated signals). A run **diverges** if ``p`` or ``w_hat`` becomes non-finite or exceeds
-   that bound.
+   that bound. Lightly damped cases run ten times longer.
+6. **Known Delta.** For one of those uncertainties, ``known_delta_beta`` must be true against
+   the truth of ``||T_{w_hat <- u_oco}||``, its bracket top must not be below the robust beta
+   (the robust certificate covers every LTV operator of that gain, and above ``1/||T||`` one
+   destabilises the loop: Khammash-Pearson), and the loop with that ``Delta`` at the known-Delta
+   beta must respect ``||w_hat|| <= ||T_{w_hat <- d}|| ||d|| / (1 - beta ||T||)``.
+
+Every third case also checks the per-row tail bounds (``tail="per_row"``) against the truth.
 
 A case the toolkit declines with a clean :class:`~robust_oco_cert.HorizonError` or
 :class:`~robust_oco_cert.NumericalError` (lightly damped or very non-normal systems) is counted
@@ -61,7 +68,7 @@ from typing import Any
 import numpy as np
 
 from ._validation import check_positive
-from .certify import Certificate, certify, max_beta, small_gain
+from .certify import Certificate, certify, known_delta_beta, max_beta, small_gain
 from .dscales import DEFAULT_STRICTNESS
 from .exceptions import (
     CertificateFormatError,
@@ -70,7 +77,7 @@ from .exceptions import (
     NumericalError,
     SolverError,
 )
-from .lft import Estimator, Interconnection, build_lft
+from .lft import Estimator, Interconnection, build_lft, closed_loop_with_delta
 from .norms import linf_induced_norm
 from .systems import DiscreteSystem
 
@@ -973,6 +980,8 @@ def _closed_loop(
     c2 = certify(lft, delta, b2, norm_bound=nb_norm)
     if c2.certified:
         levels.append((b2, c2))
+    T = opts.T * (10 if case.description.startswith("lightly damped") else 1)
+    known_delta: DiscreteSystem | None = None
     for beta, c in levels:
         deltas, advs = [], []
         for kind in DELTA_KINDS:
@@ -981,9 +990,11 @@ def _closed_loop(
                               DiscreteSystem(np.zeros((0, 0)), np.zeros((0, nu)),
                                              np.zeros((nu, 0)), np.zeros((nu, nu))))
                 advs.append(adv)
+        if known_delta is None and delta > 0:
+            known_delta = deltas[len(ADVERSARIES) * DELTA_KINDS.index("iir")]
         out = closed_loop_runs(case.A, case.B, case.Ksys, case.estimator,
                                betas=np.full(len(advs), beta), deltas=deltas, adversaries=advs,
-                               H=H, T=opts.T, rng=rng)
+                               H=H, T=T, rng=rng)
         bp, bw = _a_priori_bounds(c, N12, nu)
         dmax = np.maximum(out["peak_d"], 1e-300)
         ratio = np.maximum(out["peak_p"] / (bp * dmax), out["peak_w"] / (bw * dmax))
@@ -995,6 +1006,54 @@ def _closed_loop(
             tally.bad("divergences",
                       f"closed loop diverged at beta={beta!r} (Delta {DELTA_KINDS[r // 4]}, "
                       f"gains {advs[r]}, H={H}): peak/bound = {ratio[r]:.3g}")
+    if known_delta is not None:
+        _known_delta(tally, case, lft, cert, known_delta, H, T, opts, rng)
+
+
+def _known_delta(
+    tally: _Tally, case: _Case, lft: Interconnection, cert: Certificate, Delta: DiscreteSystem,
+    H: int, T: int, opts: CampaignOptions, rng: np.random.Generator,
+) -> None:
+    """Known-Delta certificate for one admissible ``Delta``: true, consistent, and it holds.
+
+    ``beta_known = (1 - eps) / ||T||`` with ``T = T_{w_hat <- u_oco}`` of the loop with the
+    true plant. The robust certificate covers every causal operator of gain ``<= beta`` for
+    this ``Delta``, and above ``1 / ||T||`` some LTV operator destabilises the loop
+    (Khammash-Pearson), so the robust ``beta`` may not exceed the top of the known-Delta
+    bracket. A priori bound: ``||w_hat|| <= ||T_{w_hat <- d}|| ||d|| / (1 - beta ||T||)``.
+    """
+    loop = closed_loop_with_delta(lft, Delta)
+    try:
+        kd = known_delta_beta(lft, Delta, rtol=1e-6)
+    except NumericalError:  # declined (e.g. a lightly damped true loop): nothing claimed
+        return
+    tb = truth_bracket(loop.T, rel_tail=1e-9, max_horizon=opts.oracle_max_horizon)
+    if tb.decided:
+        t_lo = float(tb.lo.sum(axis=1).max())
+        if math.isfinite(kd.beta) and kd.beta * t_lo >= 1.0:
+            tally.bad("certificate_violations",
+                      f"known-Delta beta={kd.beta!r} but the true ||T|| >= {t_lo!r}")
+    if cert.beta > kd.beta_upper * (1 + 1e-9):
+        tally.bad("certificate_violations",
+                  f"robust beta={cert.beta!r} exceeds the known-Delta bracket top "
+                  f"{kd.beta_upper!r} for an admissible Delta (Khammash-Pearson)")
+    if not (0 < kd.beta < math.inf):
+        return
+    Td = linf_induced_norm(loop.block("w_hat", "d"), rtol=1e-3,
+                           max_horizon=opts.max_horizon).upper
+    bound = Td / (1.0 - kd.beta * kd.norm.upper) * (1 + 1e-9)
+    advs = list(ADVERSARIES)
+    out = closed_loop_runs(case.A, case.B, case.Ksys, case.estimator,
+                           betas=np.full(len(advs), kd.beta), deltas=[Delta] * len(advs),
+                           adversaries=advs, H=H, T=T, rng=rng)
+    ratio = out["peak_w"] / (bound * np.maximum(out["peak_d"], 1e-300))
+    tally.counts["cl_runs"] += len(advs)
+    finite = np.isfinite(ratio)
+    if finite.any():
+        tally.worst = max(tally.worst, float(ratio[finite].max()))
+    for r in np.flatnonzero(~(ratio <= 1.0)):
+        tally.bad("divergences", f"known-Delta loop diverged at beta={kd.beta!r} (gains "
+                                 f"{advs[r]}, H={H}): peak/bound = {ratio[r]:.3g}")
 
 
 def run_case(spec: CaseSpec, options: CampaignOptions | None = None) -> CaseResult:
@@ -1037,6 +1096,21 @@ def run_case(spec: CaseSpec, options: CampaignOptions | None = None) -> CaseResu
                           f"[{truth.lo[i, j]!r}, {truth.hi[i, j]!r}] [{case.description}]")
         if not nb.lower <= nb.upper:
             tally.bad("norm_violations", f"lower {nb.lower!r} > upper {nb.upper!r}")
+        if truth.decided and spec.index % 3 == 0:  # the per-row tail bounds, on a third
+            try:
+                pr = linf_induced_norm(lft.P11, rtol=rtol, max_horizon=opts.max_horizon,
+                                       tail="per_row")
+            except NumericalError:
+                pr = None
+            if pr is not None:
+                tally.counts["norm_entries"] += pr.entrywise_upper.size
+                bad_pr = ((pr.entrywise_upper < truth.lo * (1 - _CMP_RTOL))
+                          | (pr.entrywise_lower > truth.hi * (1 + _CMP_RTOL)))
+                for i, j in zip(*np.nonzero(bad_pr), strict=True):
+                    tally.bad("norm_violations",
+                              f"per-row tail: N[{i},{j}] certified in "
+                              f"[{pr.entrywise_lower[i, j]!r}, {pr.entrywise_upper[i, j]!r}] but "
+                              f"the truth is in [{truth.lo[i, j]!r}, {truth.hi[i, j]!r}]")
         # 2. three methods
         eps = opts.strictness
         delta = _choose_delta(rng, nb.entrywise_upper, nu, eps)

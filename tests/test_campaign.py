@@ -306,6 +306,20 @@ def test_campaign_catches_an_unsound_beta(monkeypatch):
     assert sum(r.certificate_violations for r in rep.results) > 0
 
 
+def test_campaign_catches_an_optimistic_known_delta_beta(monkeypatch):
+    real = cp.known_delta_beta
+
+    def optimistic(lft, Delta, **kw):
+        import dataclasses
+
+        kd = real(lft, Delta, **kw)
+        return dataclasses.replace(kd, beta=kd.beta * 3, beta_upper=kd.beta_upper * 3)
+
+    monkeypatch.setattr(cp, "known_delta_beta", optimistic)
+    rep = run_campaign(3, categories=("siso",), seed=4, options=FAST)
+    assert sum(r.certificate_violations + r.divergences for r in rep.results) > 0
+
+
 # ---------------------------------------------------------------------------------------------
 # the large campaign
 # ---------------------------------------------------------------------------------------------
