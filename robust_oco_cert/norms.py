@@ -42,6 +42,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ._validation import check_nonnegative, check_options, check_positive
 from .exceptions import HorizonError, InputError, NumericalError
@@ -350,6 +351,14 @@ def linf_induced_norm(
     max_horizon = int(horizon_value)
     check_options(tail, "tail", ("common", "per_row"))
     atol = check_nonnegative(atol, "atol")
+    # thousands of small products: multithreaded BLAS only adds synchronisation (5-15x slower
+    # on 2 shared cores), so the whole computation runs single-threaded
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _linf_bounds(G, rtol, max_horizon, tail, atol)
+
+
+def _linf_bounds(G: Any, rtol: float, max_horizon: int, tail: str, atol: float) -> NormBound:
+    """Body of :func:`linf_induced_norm` (arguments already checked)."""
     A, B, C, D = G.A, G.B, G.C, G.D
     nx, nu, ny = G.nstates, G.ninputs, G.noutputs
     absD = np.abs(D)
