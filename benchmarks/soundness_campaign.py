@@ -21,7 +21,13 @@ import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
-from robust_oco_cert.campaign import CATEGORIES, CampaignOptions, CaseResult, run_campaign
+from robust_oco_cert.campaign import (
+    CATEGORIES,
+    CampaignOptions,
+    CampaignReport,
+    CaseResult,
+    run_campaign,
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,6 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--T", type=int, default=300, help="closed-loop horizon (steps)")
     ap.add_argument("--lp-solver", default=None, help="cvxpy solver of the lp method")
     ap.add_argument("--json", metavar="FILE", help="also write the full report as JSON")
+    ap.add_argument("--figure", metavar="PNG", help="also plot the campaign (matplotlib, Agg)")
     ap.add_argument("--quiet", action="store_true", help="no per-case progress on stderr")
     args = ap.parse_args(argv)
     cats = tuple(c.strip() for c in args.categories.split(",") if c.strip())
@@ -82,7 +89,61 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rep.to_dict(), fh, indent=1)
+    if args.figure:
+        plot(rep, args.figure)
     return 0 if rep.ok else 1
+
+
+def plot(rep: CampaignReport, path: str) -> None:
+    """Three panels: outcomes per category, closed-loop peak/bound, certified vs top of bracket."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    cats = [c for c in CATEGORIES if any(r.spec.category == c for r in rep.results)]
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+    y = np.arange(len(cats))
+    kinds = [("certified", "tab:green"), ("not certified", "tab:gray"),
+             ("declined", "tab:orange"), ("error", "tab:red")]
+    left = np.zeros(len(cats))
+    for kind, color in kinds:
+        n = np.array([sum(1 for r in rep.results if r.spec.category == c and (
+            (r.outcome == kind) if kind in ("declined", "error") else
+            (r.outcome == "checked" and (r.status == "certified") == (kind == "certified"))))
+            for c in cats])
+        ax[0].barh(y, n, left=left, color=color, label=kind)
+        left += n
+    ax[0].set_yticks(y, cats)
+    ax[0].invert_yaxis()
+    ax[0].set_xlabel("cases")
+    ax[0].set_title("outcome per category")
+    ax[0].legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=4, fontsize=8)
+    for i, c in enumerate(cats):
+        rows = [r.worst_bound_ratio for r in rep.results
+                if r.spec.category == c and r.cl_runs > 0 and r.worst_bound_ratio > 0]
+        if rows:
+            ax[1].scatter(rows, np.full(len(rows), i) + np.random.default_rng(i).uniform(
+                -0.3, 0.3, len(rows)), s=6, alpha=0.5)
+    ax[1].axvline(1.0, color="k", lw=1)
+    ax[1].text(1.0, len(cats) - 0.5, " a priori\n bound", fontsize=8, va="bottom")
+    ax[1].set_xscale("log")
+    ax[1].set_yticks(y, cats)
+    ax[1].invert_yaxis()
+    ax[1].set_xlabel("largest peak / a priori small-gain bound, per case")
+    tot = rep.summary()["total"]
+    ax[1].set_title(f"closed loop: {tot['cl_runs']} runs, {tot['divergences']} diverged")
+    ratio = [r.beta / r.beta_upper for r in rep.results
+             if r.status == "certified" and np.isfinite(r.beta_upper) and r.beta_upper > 0]
+    gap = np.maximum(1.0 - np.array(ratio), 1e-17)
+    ax[2].hist(np.log10(gap), bins=40, color="tab:blue")
+    ax[2].set_xlabel("log10(1 - beta_certified / beta_top)")
+    ax[2].set_ylabel("cases")
+    ax[2].set_title("width of the certified beta bracket")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

@@ -209,6 +209,7 @@ class CaseResult:
     detail: str = ""
     delta: float = math.nan
     beta: float = math.nan
+    beta_upper: float = math.nan
     status: str = ""
     norm_entries: int = 0
     norm_violations: int = 0
@@ -236,7 +237,7 @@ class CaseResult:
         out = dataclasses.asdict(self)
         out["spec"] = dataclasses.asdict(self.spec)
         out["findings"] = list(self.findings)
-        for key in ("delta", "beta", "worst_bound_ratio"):
+        for key in ("delta", "beta", "beta_upper", "worst_bound_ratio"):
             v = out[key]
             out[key] = None if math.isnan(v) else ("inf" if math.isinf(v) else v)
         return out
@@ -1067,7 +1068,7 @@ def run_case(spec: CaseSpec, options: CampaignOptions | None = None) -> CaseResu
     opts = CampaignOptions() if options is None else options
     t0 = time.perf_counter()
     tally = _Tally()
-    delta = beta = math.nan
+    delta = beta = beta_upper = math.nan
     status = ""
     try:
         case = generate_case(spec)
@@ -1123,7 +1124,7 @@ def run_case(spec: CaseSpec, options: CampaignOptions | None = None) -> CaseResu
             tally.counts["lp_failures"] += 1
             tally.findings.append(f"LP solver failure (not a violation): {exc}")
         ref = res["perron"]
-        beta, status = ref.beta, ref.status
+        beta, beta_upper, status = ref.beta, ref.beta_upper, ref.status
         extra: list[tuple[str, Certificate]] = []
         for m, r in res.items():
             if r.status != ref.status:
@@ -1214,10 +1215,11 @@ def run_case(spec: CaseSpec, options: CampaignOptions | None = None) -> CaseResu
         where = "".join(tb[-3:]).strip().replace("\n", " | ")
         tally.findings.append(f"unexpected {type(exc).__name__}: {exc} at {where}")
         return CaseResult(spec, "error", f"{type(exc).__name__}: {exc}", delta=delta, beta=beta,
-                          status=status, seconds=time.perf_counter() - t0,
+                          beta_upper=beta_upper, status=status, seconds=time.perf_counter() - t0,
                           findings=tuple(tally.findings), **tally.counts,
                           worst_bound_ratio=tally.worst)
-    return CaseResult(spec, "checked", "", delta=delta, beta=beta, status=status,
+    return CaseResult(spec, "checked", "", delta=delta, beta=beta, beta_upper=beta_upper,
+                      status=status,
                       seconds=time.perf_counter() - t0, findings=tuple(tally.findings),
                       worst_bound_ratio=tally.worst, **tally.counts)
 
