@@ -44,8 +44,10 @@ import robust_oco_cert as roc
 from robust_oco_cert import (
     Certificate,
     CertificateFormatError,
+    ContinuousTimeError,
     HorizonError,
     InputError,
+    NotStabilizingError,
     NumericalError,
     RobustOCOError,
     SolverError,
@@ -58,8 +60,6 @@ from robust_oco_cert.dscales import DSCALE_METHODS, block_sums, largest_beta
 
 #: Wall-clock limit of every call in the catalogue (a hang is a failure).
 DEADLINE_S = 30
-#: Poles this close to the unit circle need a horizon of about log(rtol) / log(rho).
-NEAR_UNIT = 1e-6
 
 
 class Hang(BaseException):  # noqa: N818 - BaseException: code under test cannot swallow it
@@ -883,3 +883,58 @@ def test_delta_zero_beta_zero_beta_inf():
     assert b0.status == "certified" and math.isinf(b0.beta_upper) and b0.certificate.verify()
     with pytest.raises(InputError, match="delta"):
         roc.max_beta(LFT, math.inf)
+
+
+# ---------------------------------------------------------------------------------------------
+# semantic errors: continuous time, unstable plants, non-stabilising gains
+# ---------------------------------------------------------------------------------------------
+
+CT_SYSTEMS = [control.tf([1.0], [1.0, 1.0]), control.ss(-1.0, 1.0, 1.0, 0.0),
+              scipy.signal.lti([1.0], [1.0, 1.0]), scipy.signal.StateSpace(-1.0, 1.0, 1.0, 0.0)]
+
+
+@pytest.mark.parametrize("ct", CT_SYSTEMS, ids=["control.tf", "control.ss", "scipy.lti",
+                                                "scipy.ss"])
+@pytest.mark.parametrize("call", [
+    lambda ct: roc.as_system(ct),
+    lambda ct: roc.linf_induced_norm(ct),
+    lambda ct: roc.hinf_norm(ct),
+    lambda ct: roc.build_lft(0.9, 0.1, ct),
+    lambda ct: roc.closed_loop_with_delta(LFT, ct),
+    lambda ct: roc.known_delta_beta(LFT, ct),
+    lambda ct: roc.certify_margin(0.9, 0.1, 0.15, Delta=ct),
+    lambda ct: roc.simulate(CTRL, Delta=ct, T=10),
+    lambda ct: roc.beta_sweep(CTRL, [0.0], plants={"x": ct}, T=10),
+], ids=["as_system", "linf_induced_norm", "hinf_norm", "build_lft-K", "closed_loop_with_delta",
+        "known_delta_beta", "certify_margin-Delta", "simulate-Delta", "beta_sweep-plants"])
+def test_continuous_time_is_refused_with_the_fix(call, ct):
+    kind, exc = outcome(call, ct)
+    assert kind == "own" and isinstance(exc, ContinuousTimeError), exc
+    assert "sample_system" in str(exc) or "cont2discrete" in str(exc)
+
+
+@pytest.mark.parametrize("call, exc, match", [
+    (lambda: roc.build_lft(0.9, 0.1, -5.0), NotStabilizingError, r"eigenvalue 1\.4"),
+    (lambda: roc.build_lft(2.0, 1.0, 0.0), NotStabilizingError, "eigenvalue 2"),
+    (lambda: roc.build_lft(0.9, 0.1, ([[2.0]], [[1.0]], [[1.0]], [[0.15]])),
+     NotStabilizingError, "K\\(z\\)"),
+    (lambda: roc.certify_margin(2.0, 1.0, 0.5, delta=0.1), NotStabilizingError, "eigenvalue"),
+    (lambda: roc.OCOController(0.9, 0.1, -5.0, H=1, eta=1e-3, Q=1.0, R=0.1),
+     NotStabilizingError, "eigenvalue"),
+    (lambda: roc.Estimator([[1.5]], [[1.0]], [[1.0]], [[1.0]], [[1.0]], [[0.0]]),
+     UnstableSystemError, "Ae is not Schur"),
+    (lambda: roc.linf_induced_norm(([[1.2]], [[1.0]], [[1.0]], [[0.0]])), UnstableSystemError,
+     "not stable"),
+    (lambda: roc.known_delta_beta(LFT, -50.0), UnstableSystemError, "true plant"),
+    (lambda: roc.certify_margin(0.9, 0.1, 0.15, Delta=([[1.5]], [[1.0]], [[1.0]], [[0.0]])),
+     UnstableSystemError, "not stable"),
+    (lambda: roc.closed_loop_with_delta(LFT, -50.0), UnstableSystemError, "eigenvalue"),
+])
+def test_unstable_and_non_stabilising(call, exc, match):
+    with deadline(), pytest.raises(exc, match=match):
+        call()
+
+
+def test_unstable_plant_with_stabilising_gain_is_fine():
+    rep = roc.certify_margin(1.5, 1.0, 1.0, delta=0.1)  # A - B K = 0.5
+    assert rep.certified and rep.certificate.verify()
