@@ -127,7 +127,7 @@ def plot(rep: CampaignReport, path: str) -> None:
             ax[1].scatter(rows, np.full(len(rows), i) + np.random.default_rng(i).uniform(
                 -0.3, 0.3, len(rows)), s=6, alpha=0.5)
     ax[1].axvline(1.0, color="k", lw=1)
-    ax[1].text(1.0, len(cats) - 0.5, " a priori\n bound", fontsize=8, va="bottom")
+    ax[1].text(1.0, -0.55, "a priori bound ", fontsize=8, ha="right", va="bottom")
     ax[1].set_xscale("log")
     ax[1].set_yticks(y, cats)
     ax[1].invert_yaxis()

@@ -30,6 +30,7 @@ Three independent solutions are provided, and the tests check that they agree:
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -237,7 +238,11 @@ def _solve(prob: Any, solver: str | None, *, gp: bool = False) -> None:
         tol = 1e-10 if gp else 1e-12  # the exponential cones of a GP stall below ~1e-10
         opts = {"tol_gap_abs": tol, "tol_gap_rel": tol, "tol_feas": tol}
     try:
-        prob.solve(solver=name, gp=gp, **opts)
+        with warnings.catch_warnings():
+            # "Solution may be inaccurate": OPTIMAL_INACCURATE is accepted below because every
+            # answer is re-verified without the solver (_verified_beta, _scale_interval)
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+            prob.solve(solver=name, gp=gp, **opts)
     except cp.error.SolverError as exc:
         raise SolverError(f"cvxpy solver {name} failed: {exc}; try another solver=") from exc
     if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE, cp.UNBOUNDED):
@@ -381,4 +386,10 @@ def _lp_beta(bs: BlockSums, delta: float, one: float, solver: str | None) -> flo
             f"cvxpy solver {solver or 'CLARABEL'} reported status {prob.status!r} for a bounded "
             f"LP (beta <= {beta_ref:.6g}); try another solver= or method="
         )
-    return float(x.value) * beta_ref  # verified by _verified_beta
+    xv = float(x.value)
+    if not (math.isfinite(xv) and xv >= 0.0):
+        raise SolverError(
+            f"cvxpy solver {solver or 'CLARABEL'} returned beta = {xv * beta_ref!r} for an LP "
+            "whose variables are nonnegative; try another solver= or method="
+        )
+    return xv * beta_ref  # verified by _verified_beta

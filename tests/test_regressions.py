@@ -41,8 +41,9 @@ def _forged_json(cert: Certificate, **changes) -> str:
 # Bug 1 (campaign, solver-failure injection): a solver that returns a negative scale s made
 # certify() return a "certified" certificate for beta = 100 (Theorem 2 allows at most 7.69),
 # and verify() accepted it: with s < 0 the scaled row sums delta a + beta b / s are negative.
-# Fix: the certified scaled norm is inf unless delta, beta >= 0 and the D-scales are positive
-# and finite; verify() checks the same.
+# Fix, in two layers: the geometric program rejects a scale that is not positive and finite
+# (SolverError), and behind it the certified scaled norm is inf unless delta, beta >= 0 and the
+# D-scales are positive and finite; verify() checks the same.
 def test_bug1_negative_scale_from_a_broken_solver_certifies_nothing(monkeypatch):
     real = cp.Problem.solve
 
@@ -53,12 +54,21 @@ def test_bug1_negative_scale_from_a_broken_solver_certifies_nothing(monkeypatch)
 
     monkeypatch.setattr(cp.Problem, "solve", broken)
     lft = build_lft(0.9, 0.1, 0.15)
-    c = certify(lft, 1.0, 100.0, method="lp")
+    with pytest.raises(roc.SolverError, match="scale s = -1.0"):
+        certify(lft, 1.0, 100.0, method="lp")
+    # Bug 20 (found re-running this injection): max_beta's LP returned beta = -beta_ref from
+    # the same broken solver and answered "not certified" with a reason about D-scales, hiding
+    # the solver failure. Fix: a negative or non-finite LP optimum is a SolverError.
+    with pytest.raises(roc.SolverError, match="variables are nonnegative"):
+        max_beta(lft, 1.0, method="lp")
+
+
+def test_bug1_negative_scale_behind_the_solver_guard_certifies_nothing(monkeypatch):
+    from robust_oco_cert import dscales
+
+    monkeypatch.setattr(dscales, "_gp_scale", lambda *args: -1.0)
+    c = certify(build_lft(0.9, 0.1, 0.15), 1.0, 100.0, method="lp")
     assert not c.certified and not c.verify()
-    res = max_beta(lft, 1.0, method="lp")
-    assert not (res.status == "certified" and not res.beta >= 0)
-    if res.status == "certified":
-        assert 0 <= res.beta <= LAI_SEILER_BETA_TOP and res.certificate.verify()
 
 
 @pytest.mark.parametrize("changes", [
