@@ -44,7 +44,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", metavar="FILE", help="also write the full report as JSON")
     ap.add_argument("--figure", metavar="PNG", help="also plot the campaign (matplotlib, Agg)")
     ap.add_argument("--quiet", action="store_true", help="no per-case progress on stderr")
+    ap.add_argument("--replot", metavar="JSON",
+                    help="no campaign: re-plot a report saved with --json into --figure")
     args = ap.parse_args(argv)
+    if args.replot:
+        if not args.figure:
+            ap.error("--replot needs --figure")
+        with open(args.replot) as fh:
+            plot(CampaignReport.from_dict(json.load(fh)), args.figure)
+        return 0
     cats = tuple(c.strip() for c in args.categories.split(",") if c.strip())
     opts = CampaignOptions(closed_loop=not args.no_closed_loop, T=args.T,
                            lp_solver=args.lp_solver)
@@ -127,11 +135,10 @@ def plot(rep: CampaignReport, path: str) -> None:
             ax[1].scatter(rows, np.full(len(rows), i) + np.random.default_rng(i).uniform(
                 -0.3, 0.3, len(rows)), s=6, alpha=0.5)
     ax[1].axvline(1.0, color="k", lw=1)
-    ax[1].text(1.0, -0.55, "a priori bound ", fontsize=8, ha="right", va="bottom")
     ax[1].set_xscale("log")
     ax[1].set_yticks(y, cats)
     ax[1].invert_yaxis()
-    ax[1].set_xlabel("largest peak / a priori small-gain bound, per case")
+    ax[1].set_xlabel("largest peak / a priori small-gain bound, per case (line: bound)")
     tot = rep.summary()["total"]
     ax[1].set_title(f"closed loop: {tot['cl_runs']} runs, {tot['divergences']} diverged")
     ratio = [r.beta / r.beta_upper for r in rep.results

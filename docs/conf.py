@@ -120,7 +120,9 @@ html_sidebars = {"*": [], "tutorials/*": [], "generated/*": ["sidebar-nav-bs"]}
 # --- build-time checks ----------------------------------------------------------------------
 
 #: Pages written alongside the code, in the order they appear under "Topics" when present.
-TOPIC_PAGES = ("paper_example", "projections", "projection_closed_loop", "conservatism")
+TOPIC_PAGES = (
+    "paper_example", "projections", "projection_closed_loop", "conservatism", "soundness",
+)
 
 #: Top-level pages that have a fixed place in the front page's tables of contents.
 FIXED_PAGES = {"index", "quickstart", "theory", "cli", "benchmarks", "api"}

@@ -242,6 +242,20 @@ class CaseResult:
             out[key] = None if math.isnan(v) else ("inf" if math.isinf(v) else v)
         return out
 
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> CaseResult:
+        """Inverse of :meth:`to_dict` (e.g. to re-plot a campaign saved as JSON)."""
+        try:
+            fields = dict(data)
+            fields["spec"] = CaseSpec(**fields["spec"])
+            fields["findings"] = tuple(fields.get("findings", ()))
+            for key in ("delta", "beta", "beta_upper", "worst_bound_ratio"):
+                v = fields.get(key)
+                fields[key] = math.nan if v is None else float(v)
+            return cls(**fields)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CertificateFormatError(f"not a campaign case result: {exc}") from exc
+
 
 @dataclass(frozen=True, eq=False)
 class CampaignReport:
@@ -336,6 +350,16 @@ class CampaignReport:
             "findings": self.findings,
             "results": [r.to_dict() for r in self.results],
         }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> CampaignReport:
+        """Inverse of :meth:`to_dict` (the summary is recomputed from the results)."""
+        try:
+            return cls(tuple(CaseResult.from_dict(r) for r in data["results"]),
+                       CampaignOptions(**data["options"]), int(data["seed"]),
+                       float(data["wall_seconds"]), str(data["executor"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CertificateFormatError(f"not a campaign report: {exc}") from exc
 
     def __repr__(self) -> str:
         return (f"CampaignReport(cases={len(self.results)}, violations={self.violations}, "

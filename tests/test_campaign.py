@@ -17,11 +17,19 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from robust_oco_cert import InputError, build_lft, certify, lai_seiler, max_beta
+from robust_oco_cert import (
+    CertificateFormatError,
+    InputError,
+    build_lft,
+    certify,
+    lai_seiler,
+    max_beta,
+)
 from robust_oco_cert import campaign as cp
 from robust_oco_cert.campaign import (
     CATEGORIES,
     CampaignOptions,
+    CampaignReport,
     CaseSpec,
     closed_loop_runs,
     generate_case,
@@ -343,3 +351,27 @@ def test_case_spec_is_picklable_and_result_json_ready():
     assert pickle.loads(pickle.dumps(spec)) == spec
     r = run_case(cp.case_spec("siso", 0, seed=0), CampaignOptions(closed_loop=False))
     json.dumps(r.to_dict())
+
+
+def test_report_json_round_trip_and_replot(tmp_path):
+    import json
+
+    rep = run_campaign(1, categories=("siso", "lightly_damped"), seed=3, options=FAST)
+    back = CampaignReport.from_dict(json.loads(json.dumps(rep.to_dict())))
+    assert back.table() == rep.table() and back.summary() == rep.summary()
+    assert [r.spec for r in back.results] == [r.spec for r in rep.results]
+    with pytest.raises(CertificateFormatError, match="campaign"):
+        CampaignReport.from_dict({"results": [{"spec": {"category": "siso"}}]})
+    path = tmp_path / "rep.json"
+    path.write_text(json.dumps(rep.to_dict()))
+    import importlib.util
+    import pathlib
+
+
+    script = pathlib.Path(__file__).parents[1] / "benchmarks" / "soundness_campaign.py"
+    spec = importlib.util.spec_from_file_location("soundness_campaign", script)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    png = tmp_path / "c.png"
+    assert mod.main(["--replot", str(path), "--figure", str(png)]) == 0
+    assert png.stat().st_size > 10_000
