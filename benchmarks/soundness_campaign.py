@@ -44,15 +44,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", metavar="FILE", help="also write the full report as JSON")
     ap.add_argument("--figure", metavar="PNG", help="also plot the campaign (matplotlib, Agg)")
     ap.add_argument("--quiet", action="store_true", help="no per-case progress on stderr")
+    ap.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     ap.add_argument("--replot", metavar="JSON",
-                    help="no campaign: re-plot a report saved with --json into --figure")
+                    help="no campaign: print the table of a report saved with --json (and "
+                         "plot it into --figure)")
     args = ap.parse_args(argv)
     if args.replot:
-        if not args.figure:
-            ap.error("--replot needs --figure")
         with open(args.replot) as fh:
-            plot(CampaignReport.from_dict(json.load(fh)), args.figure)
-        return 0
+            saved = CampaignReport.from_dict(json.load(fh))
+        print(saved.table(markdown=args.markdown))
+        if args.figure:
+            plot(saved, args.figure)
+        return 0 if saved.ok else 1
     cats = tuple(c.strip() for c in args.categories.split(",") if c.strip())
     opts = CampaignOptions(closed_loop=not args.no_closed_loop, T=args.T,
                            lp_solver=args.lp_solver)
@@ -76,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"soundness campaign: {args.cases} cases per category, seed {args.seed}, "
           f"{args.workers} worker(s), closed loop {'off' if args.no_closed_loop else 'on'} "
           f"(T = {args.T})")
-    print(rep.table())
+    print(rep.table(markdown=args.markdown))
     declined = [r for r in rep.results if r.outcome == "declined"]
     if declined:
         kinds: dict[str, int] = {}

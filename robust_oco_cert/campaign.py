@@ -307,8 +307,8 @@ class CampaignReport:
             out.extend(f"{tag}: {f}" for f in r.findings)
         return out
 
-    def table(self) -> str:
-        """Fixed-width table of the per-category totals."""
+    def table(self, *, markdown: bool = False) -> str:
+        """Table of the per-category totals: fixed-width text, or Markdown for the docs."""
         cols = [
             ("category", "{}", 16), ("cases", "{}", 6), ("decl", "{}", 5), ("err", "{}", 4),
             ("N entries", "{}", 10), ("N viol", "{}", 7), ("undec", "{}", 6),
@@ -316,26 +316,33 @@ class CampaignReport:
             ("verify fail", "{}", 12), ("tamper ok/n", "{}", 12), ("CL runs", "{}", 8),
             ("diverged", "{}", 9), ("peak/bound", "{:.2g}", 11), ("time s", "{:.1f}", 8),
         ]
-        head = "".join(f"{name:>{w}}" if i else f"{name:<{w}}" for i, (name, _, w) in
-                       enumerate(cols))
-        lines = [head, "-" * len(head)]
+        rows = []
         for cat, row in self.summary().items():
             vals = [cat, row["cases"], row["declined"], row["errors"], row["norm_entries"],
                     row["norm_violations"], row["oracle_undecided"], row["method_disagreements"],
                     row["lp_failures"], row["certificate_violations"], row["verify_failures"],
                     f"{row['tamper_accepted']}/{row['tampers']}", row["cl_runs"],
                     row["divergences"], row["worst_bound_ratio"], row["seconds"]]
-            if cat == "total":
+            rows.append([fmt.format(v) for (_, fmt, _), v in zip(cols, vals, strict=True)])
+        footer = (f"seed {self.seed}, executor {self.executor}, wall time "
+                  f"{self.wall_seconds:.1f} s; violations: {self.violations}")
+        if markdown:
+            lines = ["| " + " | ".join(name for name, _, _ in cols) + " |",
+                     "|---" + "|--:" * (len(cols) - 1) + "|"]
+            for cells in rows:
+                if cells[0] == "total":
+                    cells = [f"**{c}**" for c in cells]
+                lines.append("| " + " | ".join(cells) + " |")
+            return "\n".join(lines + ["", footer])
+        head = "".join(f"{name:>{w}}" if i else f"{name:<{w}}" for i, (name, _, w) in
+                       enumerate(cols))
+        lines = [head, "-" * len(head)]
+        for cells in rows:
+            if cells[0] == "total":
                 lines.append("-" * len(head))
-            cells = []
-            for i, ((_, fmt, w), v) in enumerate(zip(cols, vals, strict=True)):
-                text = fmt.format(v)
-                cells.append(f"{text:<{w}}" if i == 0 else f"{text:>{w}}")
-            lines.append("".join(cells))
-        lines.append(
-            f"seed {self.seed}, executor {self.executor}, wall time {self.wall_seconds:.1f} s; "
-            f"violations: {self.violations}"
-        )
+            lines.append("".join(f"{t:<{w}}" if i == 0 else f"{t:>{w}}"
+                                 for i, ((_, _, w), t) in enumerate(zip(cols, cells, strict=True))))
+        lines.append(footer)
         return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:

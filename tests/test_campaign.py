@@ -375,3 +375,5 @@ def test_report_json_round_trip_and_replot(tmp_path):
     png = tmp_path / "c.png"
     assert mod.main(["--replot", str(path), "--figure", str(png)]) == 0
     assert png.stat().st_size > 10_000
+    md = rep.table(markdown=True)
+    assert md.startswith("| category | cases |") and "| **total** | **2** |" in md
