@@ -129,7 +129,7 @@ class Certificate:
         """``1 - scaled_norm_upper``: how far the certified bound stays below 1."""
         return 1.0 - self.scaled_norm_upper
 
-    def verify(self, *, recompute_norms: bool = True) -> Verification:
+    def verify(self, *, recompute_norms: bool = True, against: Any = None) -> Verification:
         """Recheck the claim from the stored data, without any solver.
 
         The scaled row sums are recomputed from ``N_upper``, ``delta``, ``beta`` and the
@@ -139,6 +139,23 @@ class Certificate:
         ``P11`` then fails. Claims that are not claims of Theorems 1-2 fail too: negative or
         NaN ``delta``/``beta``, D-scales that are not positive and finite, ``N_upper`` that is
         not finite and nonnegative or does not have the shape ``(nu + nx, 2 nu)`` of ``P11``.
+
+        Parameters
+        ----------
+        recompute_norms : bool
+            Recompute the bounds on ``N`` (default). ``False`` checks the stored numbers only.
+        against : Interconnection or system, optional
+            *Your* plant: its interconnection (:func:`~robust_oco_cert.build_lft`) or its
+            ``P11``. The bounds on ``N`` are then recomputed from this ``P11`` instead of the
+            stored one, so the answer says whether the claim holds for your plant, whatever
+            ``P11`` the certificate carries (a certificate only proves something about the
+            ``P11`` it is checked against).
+
+        Returns
+        -------
+        Verification
+            Truthy when the claim holds; ``scaled_norm_upper`` is the largest certified bound
+            on ``||P~11||`` among the checks made, ``reason`` says why a check failed.
         """
         if not self.certified:
             return Verification(False, self.scaled_norm_upper, "certificate claims nothing")
@@ -149,18 +166,29 @@ class Certificate:
                                        self.d_scales, self.theorem)
         if not gamma < 1.0:
             return Verification(False, gamma, f"stored data give ||P~11|| <= {gamma:.12g}, not < 1")
-        if recompute_norms and self.P11 is None:
+        P11, whose = self.P11, "the stored P11"
+        if against is not None:
+            P11 = against.P11 if isinstance(against, Interconnection) else as_system(against)
+            whose = "your P11"
+            if (P11.noutputs, P11.ninputs) != self.N_upper.shape:
+                return Verification(
+                    False, math.inf, f"the certificate is for a P11 with {self.N_upper.shape[0]} "
+                    f"outputs and {self.N_upper.shape[1]} inputs; yours has {P11.noutputs} and "
+                    f"{P11.ninputs}"
+                )
+        elif recompute_norms and P11 is None:
             return Verification(
                 False, gamma, "no P11 stored: the bounds on N cannot be recomputed (use "
                 "recompute_norms=False to check the stored data only)"
             )
-        if recompute_norms and self.P11 is not None:
-            nb = linf_induced_norm(self.P11, rtol=self.norm_rtol)
+        if (recompute_norms or against is not None) and P11 is not None:
+            nb = linf_induced_norm(P11, rtol=self.norm_rtol)
             fresh = _certified_scaled_norm(nb.entrywise_upper, self.nu, self.delta, self.beta,
                                            self.d_scales, self.theorem)
             if not fresh < 1.0:
                 return Verification(
-                    False, fresh, f"recomputed bounds on N give ||P~11|| <= {fresh:.12g}, not < 1"
+                    False, fresh, f"bounds on N recomputed from {whose} give ||P~11|| <= "
+                    f"{fresh:.12g}, not < 1"
                 )
             gamma = max(gamma, fresh)
         return Verification(True, gamma, "")

@@ -5,8 +5,10 @@ Commands
 ``certify --example lai-seiler [--realization R]`` or ``certify --system FILE``
     Certify the largest beta; prints the report (``--json`` for JSON), ``--out`` saves the
     certificate.
-``verify CERT.json``
+``verify CERT.json [--example lai-seiler [--realization R] | --system FILE]``
     Re-check a saved certificate without any solver (bounds on ``N`` recomputed from ``P11``).
+    With ``--example``/``--system`` they are recomputed from *that* plant's ``P11`` instead of
+    the stored one, and its ``delta`` must not exceed the certificate's.
 ``reproduce --out DIR``
     Reproduce the paper's Section V (figures, summary.json, claims table).
 
@@ -160,12 +162,42 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     if not path.is_file():
         raise CertificateFormatError(f"certificate file {str(path)!r} does not exist")
     cert = Certificate.from_json(path.read_text())
-    result = cert.verify()
+    plant, title, needed = _verify_target(args)
+    result = cert.verify(against=plant)
+    if result and needed is not None and not needed <= cert.delta:
+        print(f"NOT verified for {title}: the certificate covers ||Delta|| <= {cert.delta:.6g}, "
+              f"but {title} needs delta = {needed:.6g}")
+        return EXIT_NOT_CERTIFIED
     if result:
-        print(f"verified: {cert!r}; ||P~11|| <= {result.scaled_norm_upper:.12g} < 1")
+        where = f" for {title}" if plant is not None else " (for the P11 it stores)"
+        print(f"verified{where}: {cert!r}; ||P~11|| <= {result.scaled_norm_upper:.12g} < 1")
         return EXIT_OK
-    print(f"NOT verified: {result.reason}")
+    print(f"NOT verified{' for ' + title if plant is not None else ''}: {result.reason}")
     return EXIT_NOT_CERTIFIED
+
+
+def _verify_target(args: argparse.Namespace) -> tuple[Any, str, float | None]:
+    """Build the plant of ``verify --example/--system``: its interconnection, title, delta."""
+    from .examples import lai_seiler
+    from .lft import build_lft
+
+    if not (args.example or args.system):
+        return None, "", None
+    if args.example:
+        ex = lai_seiler(args.realization)
+        kw: dict[str, Any] = {"A": ex.A, "B": ex.B, "K": ex.K, "Delta": ex.Delta}
+        title = f"the Lai & Seiler example, realization {args.realization!r}"
+    else:
+        kw = load_system_file(args.system)
+        title = f"system file {args.system}"
+    lft = build_lft(kw["A"], kw["B"], kw["K"])
+    if "delta" in kw:
+        needed: float | None = float(kw["delta"])
+    elif "Delta" in kw:
+        needed = _delta_bound(kw["Delta"])
+    else:
+        needed = None
+    return lft, title, needed
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -226,6 +258,12 @@ def _build_parser() -> argparse.ArgumentParser:
 
     v = sub.add_parser("verify", help="re-check a saved certificate without any solver")
     v.add_argument("certificate", metavar="CERT.json")
+    plant = v.add_mutually_exclusive_group()
+    plant.add_argument("--example", choices=["lai-seiler"],
+                       help="check the certificate against the paper's example")
+    plant.add_argument("--system", metavar="FILE",
+                       help="check it against your plant (.json/.npz as for certify)")
+    v.add_argument("--realization", choices=REALIZATIONS, default=DEFAULT_REALIZATION)
     v.set_defaults(func=_cmd_verify)
 
     r = sub.add_parser("reproduce", help="reproduce the paper's Section V")

@@ -295,7 +295,7 @@ def test_replaced_fields_make_verify_fail():
     tampered = dataclasses.replace(cert, N_upper=cert.N_upper * 0.5, beta=cert.beta * 1.5)
     assert tampered.verify(recompute_norms=False)
     v = tampered.verify()
-    assert not v and "recomputed bounds on N" in v.reason
+    assert not v and "bounds on N recomputed from the stored P11" in v.reason
     # scales moved away from the optimum
     moved = dataclasses.replace(cert, d_scales=(cert.d_scales[0] * 2, 1.0))
     assert not moved.verify()
@@ -312,6 +312,28 @@ def test_replaced_fields_make_verify_fail():
 def test_verify_rejects_claims_outside_theorem2(change, reason):
     v = dataclasses.replace(_paper_certificate(), **change).verify(recompute_norms=False)
     assert not v and reason in v.reason
+
+
+def test_verify_against_your_plant():
+    # a certificate proves something only about the P11 it is checked against: one issued for
+    # an easier plant (or a forged file carrying a consistent but different P11) verifies on
+    # its own, and fails against the plant it is claimed for
+    paper = build_lft(0.9, 0.1, 0.15)
+    cert = max_beta(paper, 7.32732).certificate
+    assert cert.verify(against=paper) and cert.verify(against=paper.P11)
+    easy = build_lft(0.5, 0.1, 0.15)
+    issued_elsewhere = max_beta(easy, 7.32732).certificate
+    assert issued_elsewhere.beta > cert.beta and issued_elsewhere.verify()
+    v = issued_elsewhere.verify(against=paper)
+    assert not v and "recomputed from your P11" in v.reason
+    assert issued_elsewhere.verify(against=easy)
+    # the stored P11 is not needed when your plant is given
+    assert dataclasses.replace(cert, P11=None).verify(against=paper)
+    mimo = build_lft(np.diag([0.9, 0.5]), np.eye(2) * 0.1, np.eye(2) * 0.15)
+    v = cert.verify(against=mimo)
+    assert not v and "yours has 4 and 4" in v.reason
+    with pytest.raises(InputError):
+        cert.verify(against="the paper's plant")
 
 
 def test_verify_without_P11():

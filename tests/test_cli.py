@@ -115,11 +115,37 @@ def test_out_then_verify(capsys, tmp_path):
     assert code == 0 and f"certificate written to {cert}" in out
     assert Certificate.from_json(cert.read_text()).verify()
     code, out, err = _run(capsys, "verify", str(cert))
-    assert code == 0 and err == "" and out.startswith("verified: Certificate(certified")
+    assert code == 0 and err == ""
+    assert out.startswith("verified (for the P11 it stores): Certificate(certified")
+    code, out, _ = _run(capsys, "verify", str(cert), "--example", "lai-seiler")
+    assert code == 0
+    assert out.startswith("verified for the Lai & Seiler example, realization 'output'")
+    code, out, _ = _run(capsys, "verify", str(cert), "--example", "lai-seiler",
+                        "--realization", "scaled")
+    assert code == 1 and "recomputed from your P11" in out
     # --out with --json writes the same kind of file
     cert2 = tmp_path / "cert2.json"
     assert _run(capsys, "certify", "--example", "lai-seiler", "--json", "--out", str(cert2))[0] == 0
     assert _run(capsys, "verify", str(cert2))[0] == 0
+
+
+@pytest.mark.parametrize("system, code, needle", [
+    ({"A": [[0.9]], "B": [[0.1]], "K": [[0.15]], "delta": 7.0}, 0, "verified for system file"),
+    ({"A": [[0.9]], "B": [[0.1]], "K": [[0.15]], "delta": 8.0}, 1,
+     "the certificate covers ||Delta|| <= 7.32732, but"),
+    ({"A": [[0.9]], "B": [[0.1]], "K": [[0.15]], "Delta_A": [[0.5]], "Delta_B": [[1.0]],
+      "Delta_C": [[0.1]], "Delta_D": [[0.0]]}, 0, "verified for system file"),
+    ({"A": [[0.95]], "B": [[0.1]], "K": [[0.15]], "delta": 7.0}, 1, "recomputed from your P11"),
+    ({"A": [[0.9, 0.0], [0.0, 0.5]], "B": [[0.1], [1.0]], "K": [[0.15, 0.0]], "delta": 1.0}, 1,
+     "yours has 3 and 2"),
+])
+def test_verify_against_a_system_file(capsys, tmp_path, system, code, needle):
+    cert = tmp_path / "cert.json"
+    assert _run(capsys, "certify", "--example", "lai-seiler", "--out", str(cert))[0] == 0
+    path = tmp_path / "plant.json"
+    path.write_text(json.dumps(system))
+    got, out, err = _run(capsys, "verify", str(cert), "--system", str(path))
+    assert got == code and needle in out and err == ""
 
 
 def test_tampered_certificate_file(capsys, tmp_path):
@@ -295,4 +321,4 @@ def test_installed_console_script(tmp_path):
     assert "certified beta (Theorem 2)  : 0.053437" in proc.stdout
     proc = subprocess.run(["robust-oco-cert", "verify", str(cert)], capture_output=True,
                           text=True, timeout=120)
-    assert proc.returncode == 0 and proc.stdout.startswith("verified:")
+    assert proc.returncode == 0 and proc.stdout.startswith("verified (for the P11 it stores):")
