@@ -492,7 +492,7 @@ def theorem2_beta(N: np.ndarray, nu: int, delta: float, strictness: float) -> fl
     one = 1.0 - strictness
     if np.any(delta * a1 >= one):
         return math.nan
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # inf is meant
         cap = np.where((b2 == 0) & (delta * a2 > 0), one / (delta * a2), math.inf)
         s_max = float(cap.min(initial=math.inf))
         alpha = float(np.where(b1 > 0, (one - delta * a1) / b1, math.inf).min(initial=math.inf))

@@ -31,6 +31,8 @@ from .dscales import (
     DSCALE_METHODS,
     BlockSums,
     _perron_beta,
+    _pick_scale,
+    _scale_interval,
     best_scale,
     block_sums,
     largest_beta,
@@ -520,6 +522,11 @@ class BetaResult:
         }
 
 
+#: Where every finite ``beta`` passes Theorem 2 but ``beta = inf`` only in the limit of the
+#: D-scales (e.g. ``B = 0``), :func:`max_beta` certifies this finite cap instead.
+BETA_CAP = 1e12
+
+
 def max_beta(
     lft: Interconnection,
     delta: float,
@@ -581,6 +588,20 @@ def max_beta(
             if cert.certified:
                 beta = b
                 break
+    if not cert.certified and beta == math.inf:
+        # every finite beta passes, but only as d1/d2 -> inf (or 0): no single certificate
+        # covers beta = inf, so certify the cap BETA_CAP (sound, and far beyond any gain used)
+        s_lo, s_hi = _scale_interval(bs_up, delta, BETA_CAP, 1.0 - strictness)
+        if s_lo <= s_hi and s_hi > 0:
+            cert = _certificate_at(lft, nb, bs_up, delta, BETA_CAP, _pick_scale(s_lo, s_hi),
+                                   method)
+        if not cert.certified:
+            return BetaResult(NOT_CERTIFIED, cert.reason, math.nan, top, delta, (math.nan, 1.0),
+                              None, (), method, nb)
+        beta, s = BETA_CAP, cert.d_scales[0]
+        reason = (f"every finite beta passes Theorem 2, but only in the limit of the D-scales "
+                  f"(the learned gains close no loop through P11 once scaled): certified at the "
+                  f"cap beta = {BETA_CAP:g}; certify(lft, delta, beta) for a larger finite beta")
     if not cert.certified:
         return BetaResult(NOT_CERTIFIED, cert.reason, math.nan, top, delta, (s, 1.0), None, (),
                           method, nb)

@@ -827,14 +827,21 @@ def test_D_only_systems_are_exact(sys, N):
     np.testing.assert_allclose(nb.entrywise_lower, N, rtol=1e-15)
 
 
-@pytest.mark.xfail(strict=True, reason="open issue: with w_hat independent of the loop (B = 0) "
-                   "every finite beta is certifiable, but max_beta says 'not certified' "
-                   "(sup over s not attained, the certificate is built at beta = inf)")
-def test_plant_with_B_zero_is_certified_for_every_beta():
-    # u never reaches x: p <- u_oco is the identity D, nothing feeds back, beta = inf passes
+def test_plant_with_B_zero_is_certified_at_the_cap():
+    # u never reaches x: p <- u_oco is the identity D and nothing feeds back, so beta / s -> 0
+    # as s -> inf: every finite beta passes Theorem 2, beta = inf only in the limit. One
+    # certificate cannot cover inf; max_beta certifies the cap BETA_CAP and says why (before:
+    # "not certified", although Theorem 1 alone certifies beta < 1)
+    from robust_oco_cert.certify import BETA_CAP
+
     rep = roc.certify_margin(0.9, 0.0, 0.15, delta=0.1)
-    assert rep.status == "certified"
-    assert rep.certificate is None or rep.certificate.verify()
+    assert rep.status == "certified" and rep.beta == BETA_CAP and rep.beta_upper == math.inf
+    assert "every finite beta passes" in rep.reason and rep.certificate.verify()
+    assert rep.certificate.verify(against=roc.build_lft(0.9, 0.0, 0.15))
+    assert not rep.certificate.verify(against=roc.build_lft(0.9, 0.1, 0.15))
+    for beta in (1.0, 1e6):
+        c = roc.certify(roc.build_lft(0.9, 0.0, 0.15), 0.1, beta)
+        assert c.certified and c.verify()
 
 
 def _patterns(shape: tuple[int, int]) -> Iterator[np.ndarray]:
