@@ -323,10 +323,22 @@ def as_baseline(K: Any, *, nx: int, nu: int) -> Baseline:
     nx, nu : int
         Plant dimensions.
 
+    Returns
+    -------
+    Baseline
+        ``K`` itself if it is a :class:`Baseline`, else a new one around ``as_system(K)`` (a
+        static gain becomes a system with no states and feedthrough ``K``).
+
     Raises
     ------
     DimensionError
         If ``K`` does not map ``nx`` states to ``nu`` inputs.
+
+    Examples
+    --------
+    >>> Kz = as_baseline(([[0.5]], [[1.0]], [[1.0]], [[0.0]]), nx=1, nu=1)   # K(z) = 1/(z - 0.5)
+    >>> Kz.is_static, Kz.gain   # DC gain K(1) = 2
+    (False, array([[2.]]))
     """
     if isinstance(K, Baseline):
         S = K.system
@@ -378,6 +390,14 @@ class Interconnection:
         The estimator ``E(z)``.
     baseline : Baseline
         The baseline controller (``u_base = -K(z) x``).
+
+    Examples
+    --------
+    >>> lft = build_lft(0.9, 0.1, 0.15)
+    >>> lft.P11.noutputs, lft.P11.ninputs   # [p; w_hat] <- [q; u_oco]
+    (2, 2)
+    >>> lft.input_slices["u_oco"], lft.output_slices["w_hat"]
+    (slice(1, 2, None), slice(1, 2, None))
     """
 
     P: DiscreteSystem
@@ -656,6 +676,14 @@ class DeltaLoop:
         The interconnection the loop was built from.
     Delta : DiscreteSystem
         The uncertainty that was absorbed (``q = Delta p``).
+
+    Examples
+    --------
+    >>> from robust_oco_cert import lai_seiler
+    >>> ex = lai_seiler()
+    >>> loop = closed_loop_with_delta(ex.lft(), ex.Delta)   # states [x; x^e; x_Delta]
+    >>> loop.system.nstates, round(loop.spectral_radius, 6), loop.T.noutputs
+    (4, 0.958656, 1)
     """
 
     system: DiscreteSystem

@@ -166,6 +166,12 @@ def _reshape_block(value: Any, name: str, rows: int, cols: int) -> np.ndarray:
 def spectral_radius(A: np.ndarray) -> float:
     """Spectral radius ``max |eig(A)|`` (0 for an empty matrix).
 
+    Returns
+    -------
+    float
+        Largest modulus of the eigenvalues of the square matrix ``A`` (a scalar is a 1 x 1
+        matrix).
+
     Examples
     --------
     >>> spectral_radius([[0.5, 1.0], [0.0, -0.8]])
@@ -189,6 +195,13 @@ def as_system(obj: Any, name: str = "system", *, dt: float | bool | None = None)
     python-control ``StateSpace`` / ``TransferFunction`` with a discrete time base; scipy
     ``dlti`` (``StateSpace`` / ``TransferFunction`` / ``ZerosPolesGain`` with ``dt``).
     Continuous-time objects raise :class:`ContinuousTimeError`.
+
+    Returns
+    -------
+    DiscreteSystem
+        ``obj`` itself if it is one already, else a new read-only system. Matrices and tuples
+        get the sampling time ``dt`` (default ``True``, unspecified); python-control and scipy
+        systems keep their own.
 
     Examples
     --------
@@ -266,8 +279,12 @@ def _from_scipy(obj: Any, name: str) -> DiscreteSystem:
 def impulse_response(sys: Any, n: int) -> np.ndarray:
     """Markov parameters ``h[0] = D``, ``h[k] = C A^(k-1) B`` for ``k < n``.
 
-    Returns an array of shape ``(n, noutputs, ninputs)``. Cost: one ``n x n`` by ``n x m`` product
-    per sample, then one batched product with ``C``.
+    Cost: one ``n x n`` by ``n x m`` product per sample, then one batched product with ``C``.
+
+    Returns
+    -------
+    ndarray, shape (n, noutputs, ninputs)
+        ``h[k]`` for ``k = 0, ..., n - 1``.
 
     Examples
     --------
@@ -302,6 +319,12 @@ def impulse_response(sys: Any, n: int) -> np.ndarray:
 
 def series(first: Any, second: Any) -> DiscreteSystem:
     """Series connection ``second @ first`` (``first`` acts on the input, in state space).
+
+    Returns
+    -------
+    DiscreteSystem
+        ``second(z) first(z)`` with states ``[x_first; x_second]``; the sampling time is that of
+        ``first`` unless it is unspecified (``True``), then that of ``second``.
 
     Examples
     --------
