@@ -229,6 +229,12 @@ class HinfBound:
         Requested relative gap; ``upper - lower <= rtol * upper`` holds.
     evaluations : int
         Number of frequency-response evaluations.
+
+    Examples
+    --------
+    >>> hb = hinf_norm(([[-0.5]], [[1.0]], [[1.0]], [[0.0]]))   # 1/(z + 0.5): peak 2 at w = pi
+    >>> round(hb.upper, 5), round(hb.peak_frequency, 6), hb.verify()
+    (2.0, 3.141593, True)
     """
 
     lower: float

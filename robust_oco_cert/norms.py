@@ -91,6 +91,12 @@ class NormBound:
         ``rho(A)``.
     rtol : float
         Requested relative gap; ``upper - lower <= rtol * upper`` holds.
+
+    Examples
+    --------
+    >>> nb = linf_induced_norm(([[0.5]], [[1.0]], [[2.0]], [[0.0]]))   # 2/(z - 0.5): norm 4
+    >>> round(nb.lower, 6), round(nb.upper, 6), nb.contains(4.0)
+    (4.0, 4.0, True)
     """
 
     lower: float
