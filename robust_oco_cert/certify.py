@@ -103,6 +103,14 @@ class Certificate:
         Size of the ``q`` and ``u_oco`` channels (rows ``p``); ``N`` has ``nu + nx`` rows.
     P11 : DiscreteSystem or None
         The system ``N`` was bounded for, so :meth:`verify` can recompute the bounds.
+
+    Examples
+    --------
+    >>> cert = certify(build_lft(0.9, 0.1, 0.15), delta=7.33, beta=0.05)
+    >>> cert.status, cert.theorem, round(cert.scaled_norm_upper, 6)
+    ('certified', 'theorem2', 0.997616)
+    >>> Certificate.from_json(cert.to_json()).verify().ok   # re-checked from the stored data
+    True
     """
 
     status: str
@@ -364,6 +372,16 @@ def small_gain(
 
     ``||Gamma||_{inf->inf} = max(delta, beta)`` for the block-diagonal ``Gamma``.
 
+    Returns
+    -------
+    Certificate
+        ``theorem="theorem1"``, unit D-scales. ``"certified"`` means that the certified upper
+        bound ``scaled_norm_upper`` on ``||P11||_{inf->inf} max(delta, beta)`` (row sums of the
+        upper bounds on ``N``, rounding included) is ``< 1``: every ``Delta`` with
+        ``||Delta||_{inf->inf} <= delta`` and every gain sequence with
+        ``sup_t ||M_t||_{inf->inf} <= beta`` give a loop of finite l-inf gain. Otherwise
+        ``"not certified"`` with the ``reason`` (a result, not an exception).
+
     Examples
     --------
     >>> from robust_oco_cert import lai_seiler
@@ -398,6 +416,16 @@ def certify(
     Finds the best block-scalar D-scales by ``method`` (see :mod:`~robust_oco_cert.dscales`)
     and returns a :class:`Certificate` whose claim is re-checked by :meth:`Certificate.verify`
     before it is returned.
+
+    Returns
+    -------
+    Certificate
+        ``theorem="theorem2"`` with the best D-scales ``(s, 1)``. ``"certified"`` means that the
+        certified upper bound ``scaled_norm_upper`` on ``||P~11||_{inf->inf}`` (eq. P11til, from
+        the upper bounds on ``N``, rounding included) is ``< 1``: every ``Delta`` with
+        ``||Delta||_{inf->inf} <= delta`` and every gain sequence with
+        ``sup_t ||M_t||_{inf->inf} <= beta`` give a loop of finite l-inf gain. Otherwise
+        ``"not certified"`` with the ``reason`` (a result, not an exception).
 
     Examples
     --------
@@ -464,6 +492,14 @@ class BetaResult:
         Theorem 2 certificate at ``beta`` (verified).
     binding_rows : tuple of str
         Rows of ``P~11`` whose scaled sums are within ``1e-6`` of the maximum.
+
+    Examples
+    --------
+    >>> res = max_beta(build_lft(0.9, 0.1, 0.15), delta=7.33)
+    >>> res.status, round(res.beta, 6), res.beta <= res.beta_upper
+    ('certified', 0.052996, True)
+    >>> res.binding_rows, res.certificate.certified
+    (('p[0]', 'w_hat[0]'), True)
     """
 
     status: str
@@ -516,6 +552,17 @@ def max_beta(
         exact interval test. The LP answer is re-verified without the solver.
     delta_lower : float, optional
         Lower bound on the true ``delta`` for the top of the bracket (default ``delta``).
+
+    Returns
+    -------
+    BetaResult
+        ``beta``: the largest ``beta`` found (``inf_s ||P~11|| <= 1 - strictness``, stepped back
+        until the rounded-up check passes) together with its verified Theorem 2
+        ``certificate``: every ``Delta`` with ``||Delta||_{inf->inf} <= delta`` and every gain
+        sequence with ``sup_t ||M_t||_{inf->inf} <= beta`` give a loop of finite l-inf gain.
+        ``beta_upper``: top of the bracket, from the lower bounds on ``N`` and ``delta_lower``.
+        ``status="not certified"``, ``beta = nan`` and no certificate when no ``beta >= 0`` is
+        certifiable (e.g. ``delta`` alone violates the small-gain condition).
 
     Examples
     --------
@@ -587,6 +634,14 @@ class KnownDeltaResult:
     ``beta_upper`` is from the lower bound. Small gain is exact for causal LTV operators of
     l-inf gain ``<= beta`` (Khammash-Pearson): above ``beta_upper`` some such operator
     destabilises the loop; the OCO gains are a smaller class, whose boundary may lie higher.
+
+    Examples
+    --------
+    >>> from robust_oco_cert import lai_seiler
+    >>> ex = lai_seiler()
+    >>> kd = known_delta_beta(ex.lft(), ex.Delta)
+    >>> round(kd.norm.upper, 6), round(kd.loop_spectral_radius, 6)   # ||T||, rho of the loop
+    (0.848258, 0.958656)
     """
 
     beta: float
@@ -616,6 +671,14 @@ def known_delta_beta(
 
     Raises :class:`~robust_oco_cert.UnstableSystemError` if the baseline does not stabilise
     the true plant ``G (I + Delta)``.
+
+    Returns
+    -------
+    KnownDeltaResult
+        ``beta = (1 - strictness) / upper(||T_{w_hat <- u_oco}||_{inf->inf})`` (``inf`` when
+        ``T`` vanishes): by small gain, every causal operator ``M_LTV`` of l-inf gain
+        ``<= beta`` (in particular every gain sequence with ``sup_t ||M_t||_{inf->inf} <=
+        beta``) keeps the loop of the true plant stable. ``beta_upper = 1 / lower(||T||)``.
 
     Examples
     --------
@@ -657,6 +720,12 @@ def fir_induced_norm(M_seq: Any) -> float:
     ``M_seq`` has shape ``(T, nu, nx*H)`` (or one ``(nu, nx*H)`` gain): ``M_seq[t]`` is the
     stacked ``[M_t^[0] ... M_t^[H-1]]`` of eq. (stackedM).
 
+    Returns
+    -------
+    float
+        ``max_t ||M_t||_{inf->inf}``, the largest absolute row sum over all steps: the bound that
+        the certified ``beta`` constrains.
+
     Examples
     --------
     >>> M = [[[0.5, -0.25]], [[1.0, 0.5]]]   # T = 2 steps, nu = nx = 1, H = 2
@@ -676,6 +745,20 @@ def fir_worst_case_input(M_seq: Any, nx: int) -> tuple[np.ndarray, int]:
     ``sup_t ||M_t||`` whenever that is attained at some ``t >= H - 1`` (always for a constant
     gain). At ``t < H - 1`` the taps that reach before time 0 see zeros, so ``t0`` is chosen
     by the row sums of the taps that can be reached (the first ``t + 1``).
+
+    Returns
+    -------
+    w_hat : ndarray, shape (t0 + 1, nx)
+        Signs ``+-1`` at the times ``t0 - H + 1, ..., t0`` that are ``>= 0``, zero before.
+    t0 : int
+        The time at which ``||u_oco[t0]||_inf`` is the largest reachable.
+
+    Examples
+    --------
+    >>> M = [[[0.5, -0.25]], [[1.0, 0.5]]]   # as in fir_induced_norm: the peak 1.5 is at t = 1
+    >>> w_hat, t0 = fir_worst_case_input(M, nx=1)
+    >>> t0, w_hat[:, 0].tolist()   # u_oco[1] = 1.0 w_hat[1] + 0.5 w_hat[0] = 1.5
+    (1, [1.0, 1.0])
     """
     M = _as_gain_sequence(M_seq)
     if isinstance(nx, bool) or not isinstance(nx, int | np.integer) or nx < 1:
@@ -700,7 +783,16 @@ def fir_worst_case_input(M_seq: Any, nx: int) -> tuple[np.ndarray, int]:
 
 @dataclass(frozen=True, eq=False)
 class MarginReport:
-    """Everything :func:`certify_margin` established, with a readable ``str()``."""
+    """Everything :func:`certify_margin` established, with a readable ``str()``.
+
+    Examples
+    --------
+    >>> rep = certify_margin(0.9, 0.1, 0.15, delta=7.33)
+    >>> rep.certified, round(rep.beta, 6), rep.delta_source
+    (True, 0.052996, 'given')
+    >>> print(str(rep).splitlines()[1])
+      status                      : certified
+    """
 
     status: str
     reason: str
@@ -858,6 +950,18 @@ def certify_margin(
         ``F - 1``: 7.33 in l-inf, 5.30 in H-infinity).
     H : int
         FIR length of the OCO gains (used by ``norm="l2"`` for the per-step bound).
+
+    Returns
+    -------
+    MarginReport
+        ``beta``: the certified ``beta`` of :func:`max_beta` (``nan`` if none) with its verified
+        Theorem 2 ``certificate``: every LTI ``Delta`` with ``||Delta||_{inf->inf} <= delta``
+        and every gain sequence with ``sup_t ||M_t||_{inf->inf} <= beta`` give a loop of finite
+        l-inf gain. Also the bracket top ``beta_upper``, D-scales, binding rows, the Theorem 1
+        ``beta`` and, with ``Delta``, the :class:`KnownDeltaResult`. With ``norm="l2"``:
+        ``beta`` bounds ``||M_LTV||_{2->2}``, ``l2`` holds the
+        :class:`~robust_oco_cert.L2Certificate` (no ``certificate``) and ``beta_upper`` is the
+        SDP's uncertified ``beta_infeasible``.
 
     Examples
     --------
