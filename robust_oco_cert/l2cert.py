@@ -519,6 +519,15 @@ class L2Certificate:
         Number of SDPs solved.
     solver : str
         The SDP solver.
+
+    Examples
+    --------
+    >>> from robust_oco_cert import build_lft
+    >>> cert = max_beta_l2(build_lft(0.9, 0.1, 0.15), 5.3, H=4, rtol=1e-2)   # 5.3 ~ ||F - 1||_inf
+    >>> cert.status, round(cert.beta, 2), round(cert.beta_step / cert.beta, 6)   # 1/sqrt(H)
+    ('certified', 0.67, 0.5)
+    >>> cert.beta <= cert.beta_infeasible, cert.verify()
+    (True, True)
     """
 
     status: str
@@ -781,6 +790,13 @@ class ScaledNormL2:
         python-control's value for the same system.
     sdp_solves : int
         Number of SDPs solved.
+
+    Examples
+    --------
+    >>> from robust_oco_cert import build_lft
+    >>> sn = scaled_norm_l2(build_lft(0.9, 0.1, 0.15), 5.3, 0.5, rtol=1e-3)
+    >>> float(sn.d_scales[-1]), round(sn.scaled_hinf_control, 4)   # d_M = 1; python-control
+    (1.0, 0.9372)
     """
 
     gamma: float
@@ -841,6 +857,13 @@ def scaled_norm_l2(
     Returns
     -------
     ScaledNormL2
+
+    Examples
+    --------
+    >>> from robust_oco_cert import build_lft
+    >>> sn = scaled_norm_l2(build_lft(0.9, 0.1, 0.15), 5.3, 0.5, rtol=1e-3)
+    >>> round(sn.scaled_hinf.lower, 4), sn.gamma_infeasible <= sn.scaled_hinf.lower <= sn.gamma
+    (0.9372, True)
     """
     st = _structure(lft, delta_l2, blocks, weight, "delta_l2")
     beta = check_positive(beta, "beta")
@@ -909,6 +932,13 @@ class LinfStructuredResult:
         One row per block attaining the optimum (the selection of the Perron argument).
     method : str
         ``"perron"`` or ``"lp"``.
+
+    Examples
+    --------
+    >>> N = np.array([[0.1, 1.0], [1.0, 0.0]])
+    >>> r = max_beta_linf_structured(N, [[0], [1]], [[0], [1]], [1.0], N_lower=0.5 * N)
+    >>> r.status, round(r.beta, 6), round(r.beta_upper_bound, 6), r.verify()
+    ('certified', 0.9, 3.8, True)
     """
 
     status: str
@@ -1245,6 +1275,22 @@ def max_beta_linf_blocks(
     rtol : float, optional
         Passed to :func:`linf_induced_norm`.
     method : {"perron", "lp"}, optional
+
+    Returns
+    -------
+    LinfStructuredResult
+        ``beta`` is certified: every ``Delta`` of the block structure with
+        ``||Delta_b||_{inf->inf} <= delta_b`` (of ``Delta~_b`` with a weight) and every gain
+        sequence with ``sup_t ||M_t||_{inf->inf} <= beta`` give a loop of finite l-inf gain
+        (D-scales ``d_scales``, scaled norm re-checked ``< 1`` without a solver).
+        ``beta_upper_bound`` comes from the lower bounds on ``N``.
+
+    Examples
+    --------
+    >>> from robust_oco_cert import build_lft
+    >>> r = max_beta_linf_blocks(build_lft(0.9, 0.1, 0.15), 7.33)   # one block: as max_beta
+    >>> r.status, round(r.beta, 6), r.verify()
+    ('certified', 0.052996, True)
     """
     st = _structure(lft, delta_linf, blocks, weight, "delta_linf")
     nb = linf_induced_norm(st.P11, rtol=rtol, tail="per_row")
@@ -1282,6 +1328,13 @@ class UncertaintyWeight:
         grid inequality the user asked for; soundness rests on :attr:`bound`).
     grid_points : int
         Size of the dense grid.
+
+    Examples
+    --------
+    >>> from robust_oco_cert import lai_seiler
+    >>> w = fit_uncertainty_weight(lai_seiler().Delta, kind="flat", grid_points=257)
+    >>> w.kind, w.bound <= 1.0, round(w.scale, 2), w.weight.nstates   # W = ||Delta||_inf
+    ('flat', True, 5.3, 0)
     """
 
     weight: DiscreteSystem
@@ -1499,6 +1552,12 @@ def fir_ltv_l2_bound(gains: Any, H: int) -> float:
     H : int
         Number of taps.
 
+    Returns
+    -------
+    float
+        ``sqrt(H) max_t ||M_t||_2`` (largest singular value over the steps), an upper bound on
+        ``||M_LTV||_{2->2}``.
+
     Examples
     --------
     >>> round(fir_ltv_l2_bound(np.ones((5, 1, 3)), 3), 12)   # ||[1 1 1]||_2 sqrt(3) = 3
@@ -1538,6 +1597,14 @@ class KnownDeltaL2:
         The bracket of ``||T||_inf``.
     loop_spectral_radius : float
         Spectral radius of the true loop under the baseline.
+
+    Examples
+    --------
+    >>> from robust_oco_cert import lai_seiler
+    >>> ex = lai_seiler()
+    >>> kd = known_delta_beta_l2(ex.lft(), ex.Delta)
+    >>> round(kd.norm.upper, 6), kd.beta <= kd.beta_upper   # ||T||_inf
+    (0.619494, True)
     """
 
     beta: float
@@ -1560,6 +1627,13 @@ def known_delta_beta_l2(lft: Interconnection, Delta: Any) -> KnownDeltaL2:
     The l2 counterpart of :func:`robust_oco_cert.certify.known_delta_beta`: the loop of
     :func:`~robust_oco_cert.lft.closed_loop_with_delta` with ``M_LTV`` open, and
     ``beta = 1 / ||T_{w_hat <- u_oco}||_inf`` (certified upper bound of the H-infinity norm).
+
+    Returns
+    -------
+    KnownDeltaL2
+        ``beta = (1 - 1e-9) / upper(||T||_inf)`` (``inf`` when ``T`` vanishes): by small gain,
+        every causal operator with ``||M_LTV||_{2->2} <= beta`` keeps the loop of the true
+        plant l2-stable. ``beta_upper = 1 / lower(||T||_inf)``.
 
     Raises
     ------
