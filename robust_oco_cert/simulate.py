@@ -160,6 +160,11 @@ def sinusoid_disturbance(
 ) -> np.ndarray:
     """Sinusoid ``d_t = a sin(2π t / period + phase)``, ``t = 0..T``, shape ``(T + 1, nu)``.
 
+    Returns
+    -------
+    ndarray, shape (T + 1, nu)
+        ``d_t`` for ``t = 0..T``, the same in every channel.
+
     Examples
     --------
     >>> sinusoid_disturbance(4, amplitude=1.0, period=4.0)[:, 0].round(12)
@@ -189,6 +194,12 @@ def random_disturbance(
         Bound ``‖d‖_∞ ≤ scale`` (default 100).
     nu : int, optional
         Number of channels.
+
+    Returns
+    -------
+    ndarray, shape (T + 1, nu)
+        ``d_t`` for ``t = 0..T``, drawn by ``numpy.random.default_rng(seed)`` (the same int seed
+        gives the same array; a Generator is advanced).
 
     Examples
     --------
@@ -317,6 +328,15 @@ class Trajectory:
         Radius of 𝓜 used.
     engine : str
         ``"scalar"``, ``"batch"`` or ``"reference"``.
+
+    Examples
+    --------
+    >>> c = OCOController(0.9, 0.1, 0.15, H=1, eta=5e-4, Q=1.0, R=0.1, beta=1.5)
+    >>> tr = simulate(c, T=20)
+    >>> tr.states.shape, tr.gains.shape, tr.diverged, tr.engine
+    ((21, 1), (21, 1, 1), False, 'scalar')
+    >>> round(tr.average_cost, 1)   # J_T / T
+    1450.9
     """
 
     states: np.ndarray
@@ -422,6 +442,15 @@ class BetaSweep:
         Per-step costs (NaN after divergence).
     divergence_threshold : ndarray, shape (n_plants, n_beta)
         Absolute thresholds applied.
+
+    Examples
+    --------
+    >>> from robust_oco_cert import lai_seiler
+    >>> ex = lai_seiler()
+    >>> c = OCOController(ex.A, ex.B, ex.K, H=1, eta=ex.eta, Q=ex.Q, R=ex.R)
+    >>> sw = beta_sweep(c, [0.0, 0.5], plants={"perfect": None, "imperfect": ex.Delta}, T=20)
+    >>> sw.plants, sw.average_cost.shape, sw.stable_betas("imperfect").tolist()
+    (('perfect', 'imperfect'), (2, 2), [0.0, 0.5])
     """
 
     betas: np.ndarray
