@@ -235,6 +235,16 @@ class Reproduction:
         Written files by role (``"<realization>/u_oco"``, …, ``"claims"``, ``"summary"``).
     claims_table : str
         The combined Markdown table (also in ``claims.md``).
+
+    Examples
+    --------
+    Skipped as a doctest: drawing the three figures takes about a second.
+
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as out:  # doctest: +SKIP
+    ...     rep = reproduce(out, realization="output", betas=[0.0, 1.5])
+    ...     print(rep.report("output").claim("2").verdict, rep.claims_table.startswith("# "))
+    holds True
     """
 
     out_dir: str
@@ -362,6 +372,12 @@ def evaluate_realization(
     Returns
     -------
     RealizationReport
+
+    Examples
+    --------
+    >>> rep = evaluate_realization("output", betas=[0.0, 1.5])   # runs of T = 1000 steps
+    >>> rep.claim("4").verdict, rep.sweep.average_cost.shape   # 2 plants x 2 betas
+    ('holds', (2, 2))
     """
     check_options(realization, "realization", REALIZATIONS)
     check_options(ideal_index, "ideal_index", IDEAL_INDICES)
@@ -769,6 +785,16 @@ def reproduce(
     Returns
     -------
     Reproduction
+
+    Examples
+    --------
+    Skipped as a doctest: drawing the three figures takes about a second.
+
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as out:  # doctest: +SKIP
+    ...     rep = reproduce(out, realization="output", betas=[0.0, 1.5])
+    ...     print(len(rep.files), os.path.basename(rep.files["output/beta_sweep"]))
+    7 beta_sweep.png
     """
     names: list[str]
     if isinstance(realization, str):
