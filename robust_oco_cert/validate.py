@@ -578,6 +578,13 @@ class AdversarialRuns:
         Divergence threshold applied.
     T : int
         Simulated horizon.
+
+    Examples
+    --------
+    >>> v = validate_certificate(0.9, 0.1, 0.15, beta=0.05, delta=7.33, T=200, search_above=False)
+    >>> runs = v.runs
+    >>> runs.T, runs.any_diverged, sorted(runs.by_family())   # "vertex" needs nx H > 1
+    (200, False, ['bang_bang', 'greedy', 'impulse', 'periodic', 'random'])
     """
 
     beta: float
@@ -683,6 +690,16 @@ class Witness:
         The sequence ``M_t`` that was simulated (read-only).
     log_norm : ndarray, shape (T,)
         ``log ‖z_t‖ − log ‖z_0‖`` along the run (homogeneous loop, module docstring).
+
+    Examples
+    --------
+    >>> from robust_oco_cert import lai_seiler
+    >>> ex = lai_seiler()
+    >>> v = validate_certificate(ex.A, ex.B, ex.K, beta=5.0, Delta=ex.Delta, T=200,
+    ...                          families=["bang_bang"], search_above=False)
+    >>> w = v.witness   # beta = 5 is far too large: a constant gain diverges
+    >>> v.passed, w.label, w.period, w.exact_rate > 0
+    (False, 'constant -beta/(nx H)', 1, True)
     """
 
     beta: float
@@ -737,6 +754,16 @@ class BoundarySearch:
         ``(β, largest growth rate, family: label of the worst run)`` for every β tested.
     beta_max : float
         Largest β the search was allowed to test.
+
+    Examples
+    --------
+    >>> from robust_oco_cert import lai_seiler
+    >>> ex = lai_seiler()
+    >>> v = validate_certificate(ex.A, ex.B, ex.K, beta=1.0, Delta=ex.Delta, T=200,
+    ...                          families=["bang_bang"], search_rtol=0.05)
+    >>> s = v.search   # the boundary of the FIR class lies above beta*_known
+    >>> s.lower < s.upper, s.witness.beta == s.upper, s.upper > v.beta_known[1]
+    (True, True, True)
     """
 
     lower: float
@@ -787,6 +814,12 @@ class CertificateValidation:
         The search above ``beta`` (``search_above=True``).
     seed : int
         Integer seed every evaluation was derived from.
+
+    Examples
+    --------
+    >>> v = validate_certificate(0.9, 0.1, 0.15, beta=0.05, delta=7.33, T=200, search_above=False)
+    >>> v.plants, v.passed, round(v.beta_known[0], 6)   # Delta = +-7.33
+    (('+delta', '-delta'), True, 0.068895)
     """
 
     beta: float
