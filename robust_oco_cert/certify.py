@@ -769,6 +769,14 @@ def fir_induced_norm(M_seq: Any) -> float:
     ``M_seq`` has shape ``(T, nu, nx*H)`` (or one ``(nu, nx*H)`` gain): ``M_seq[t]`` is the
     stacked ``[M_t^[0] ... M_t^[H-1]]`` of eq. (stackedM).
 
+    The value is always an upper bound on the induced norm of the FIR operator
+    ``u_oco[t] = M_t W_t`` on signals that start at time 0, and equals it when the maximum is
+    attained at some ``t >= H - 1`` (always for a constant gain, and for the sequences of
+    Theorem 3, which run for all ``t``). At ``t < H - 1`` the taps that reach before time 0
+    multiply zeros, so a maximum attained only there overstates the operator's norm
+    (:func:`fir_worst_case_input` gives the largest reachable value). Certificates are sound
+    either way: they constrain this bound.
+
     Returns
     -------
     float

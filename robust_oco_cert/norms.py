@@ -88,9 +88,10 @@ class NormBound:
     fp_margin : ndarray
         Entrywise floating-point margin that was added (and subtracted for ``lower``).
     spectral_radius : float
-        ``rho(A)``.
+        ``rho(A)`` (0 for a static gain).
     rtol : float
-        Requested relative gap; ``upper - lower <= rtol * upper`` holds.
+        Requested relative gap; ``upper - lower <= rtol * upper + atol`` holds, with the
+        ``atol`` of :func:`linf_induced_norm` (0 by default).
 
     Examples
     --------
@@ -368,8 +369,9 @@ def _linf_bounds(G: Any, rtol: float, max_horizon: int, tail: str, atol: float) 
     A, B, C, D = G.A, G.B, G.C, G.D
     nx, nu, ny = G.nstates, G.ninputs, G.noutputs
     absD = np.abs(D)
-    if nx == 0 or not np.any(B) or not np.any(C):
-        return _finish(absD, absD, np.zeros_like(absD), np.zeros_like(absD), 1, 0.0, rtol, nu)
+    if nx == 0 or not np.any(B) or not np.any(C):  # h[k] = 0 for k >= 1: N = |D| exactly
+        rho = G.spectral_radius if nx else 0.0
+        return _finish(absD, absD, np.zeros_like(absD), np.zeros_like(absD), 1, rho, rtol, nu)
     G.check_stable()
     rho = G.spectral_radius
     A, B, C = _balance(A, B, C)

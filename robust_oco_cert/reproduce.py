@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -120,6 +121,10 @@ class Claim:
     holds: bool
     evidence: str
     values: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # verdicts computed with numpy are np.bool_, which json cannot encode
+        object.__setattr__(self, "holds", bool(self.holds))
 
     @property
     def verdict(self) -> str:
@@ -364,8 +369,9 @@ def evaluate_realization(
     beta_c : float, optional
         C-OCO radius of the paper's Figure 4 (1.5).
     betas : array_like, optional
-        β grid of the sweep; default :data:`DEFAULT_BETAS`. Must contain 0 and ``beta_c``'s
-        neighbourhood is not required.
+        β grid of the sweep; default :data:`DEFAULT_BETAS`. At least two finite values, the
+        smallest 0 (claim 4 compares β = 0 with state feedback); it need not contain ``beta_c``.
+        Every run has the paper's horizon, ``T = 1000``.
     progress : bool, optional
         Progress bar for the sweep on stderr.
 
@@ -739,7 +745,7 @@ def _combined_markdown(reports: Sequence[RealizationReport]) -> str:
 
 
 def _per_realization(value: float | Mapping[str, float] | None, realization: str) -> float | None:
-    if value is None or isinstance(value, int | float):
+    if value is None or isinstance(value, numbers.Real):  # numpy floats and ints included
         return None if value is None else float(value)
     return None if realization not in value else float(value[realization])
 

@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
-from ._validation import as_finite_array, check_options, check_positive
+from ._validation import as_finite_array, check_count, check_options, check_positive
 from .exceptions import DimensionError, InputError, NumericalError
 from .oco import OCOController
 from .projections import project_linf_ball, project_rows_l1
@@ -133,7 +133,8 @@ def step_disturbance(
     amplitude : float, optional
         ``a`` (default 100, Section V).
     switch : int, optional
-        Last index with ``+a``; default ``T // 2`` (500 for ``T = 1000``, as in the paper).
+        Last index with ``+a``, in ``0..T``; default ``T // 2`` (500 for ``T = 1000``, as in the
+        paper).
     nu : int, optional
         Number of input channels; every channel gets the same step.
 
@@ -150,7 +151,7 @@ def step_disturbance(
     T, nu = _check_T(T), _check_nu(nu)
     _check_size(T, nu)
     a = float(as_finite_array(amplitude, "amplitude", ndim=0))
-    s = T // 2 if switch is None else int(switch)
+    s = T // 2 if switch is None else check_count(switch, "switch", minimum=0, maximum=T)
     t = np.arange(T + 1)
     return np.repeat(np.where(t <= s, a, -a)[:, None], nu, axis=1)
 

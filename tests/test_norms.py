@@ -516,3 +516,11 @@ def test_norm_bound_result_object() -> None:
     assert nb.lower <= nb.entrywise_lower.sum(axis=1).max() * (1 + 1e-15)
     assert nb.upper >= nb.entrywise_upper.sum(axis=1).max()
 
+
+
+# Regression (code review): with B = 0 or C = 0 the result reported spectral_radius = 0
+# whatever A was.
+@pytest.mark.parametrize("B, C", [([[0.0]], [[1.0]]), ([[1.0]], [[0.0]])])
+def test_spectral_radius_is_reported_when_the_dynamics_are_invisible(B, C):
+    nb = linf_induced_norm(([[0.5]], B, C, [[2.0]]))
+    assert nb.spectral_radius == 0.5 and nb.lower <= 2.0 <= nb.upper and nb.gap < 1e-15

@@ -89,3 +89,20 @@ def test_reproduce_errors(tmp_path):
         evaluate_realization("output", betas=[1.0, 2.0])
     with pytest.raises(InputError, match="ideal_index must be one of"):
         evaluate_realization("output", ideal_index="x")
+
+
+# Regressions (code review): a claim computed with numpy had holds = np.bool_, so
+# json.dumps(claim.to_dict()) failed; numpy scalars as certified_beta were taken for mappings.
+def test_claim_verdicts_are_json_ready_and_numpy_betas_accepted():
+    import json
+
+    import numpy as np
+
+    from robust_oco_cert.reproduce import Claim, _per_realization
+
+    c = Claim("5a", "statement", np.bool_(True), "evidence")
+    assert type(c.holds) is bool and json.loads(json.dumps(c.to_dict()))["holds"] is True
+    assert _per_realization(np.float32(1.5), "output") == 1.5
+    assert _per_realization(np.int64(2), "output") == 2.0
+    assert _per_realization({"output": np.float64(0.5)}, "output") == 0.5
+    assert _per_realization({"scaled": 0.5}, "output") is None

@@ -466,3 +466,16 @@ def test_trajectory_api():
     dd = div.to_dict(signals=True)
     json.dumps(dd)
     assert dd["average_cost"] is None and dd["states"][-1] == [None]
+
+
+# Regression (code review): step_disturbance accepted switch = -3 or 2.5 (int() truncation).
+@pytest.mark.parametrize("switch", [-3, 2.5, "5", 11, math.nan])
+def test_step_disturbance_checks_switch(switch):
+    with pytest.raises(InputError, match="switch"):
+        step_disturbance(10, switch=switch)
+
+
+def test_step_disturbance_switch_at_the_ends():
+    assert np.all(step_disturbance(10, switch=10) == 100.0)
+    d = step_disturbance(10, switch=0)
+    assert d[0, 0] == 100.0 and np.all(d[1:] == -100.0)
