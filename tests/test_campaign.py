@@ -7,6 +7,7 @@ a gain bound far above the certified one) and check that the campaign notices.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import math
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
@@ -242,11 +243,19 @@ def test_process_pool_campaign():
 
 
 def test_dask_cluster_campaign():
-    distributed = pytest.importorskip("distributed")  # optional: not a dependency
-    with distributed.Client(processes=False, n_workers=1, threads_per_worker=2) as client:
-        rep = run_campaign(1, categories=("siso",), seed=1, options=FAST,
+    # optional extra [dask]: a local cluster of worker *processes*, so cases and results are
+    # pickled to and from the workers as on a real cluster; the results equal the serial ones
+    distributed = pytest.importorskip("distributed")
+    cats = ("siso", "custom_estimator")
+    serial = run_campaign(1, categories=cats, seed=1, options=FAST)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        rep = run_campaign(1, categories=cats, seed=1, options=FAST,
                            executor=client.get_executor())
     assert rep.ok
+    untimed = [dataclasses.replace(r, seconds=0.0).to_dict() for r in rep.results]  # nan-safe
+    assert untimed == [dataclasses.replace(r, seconds=0.0).to_dict() for r in serial.results]
 
 
 def test_declines_are_counted_not_violations():
@@ -278,8 +287,6 @@ def test_campaign_catches_a_norm_bound_that_is_too_low(monkeypatch):
 
     def too_low(sys, **kw):
         nb = real(sys, **kw)
-        import dataclasses
-
         return dataclasses.replace(nb, entrywise_upper=nb.entrywise_upper * (1 - 1e-6),
                                    upper=nb.upper * (1 - 1e-6))
 
@@ -303,8 +310,6 @@ def test_campaign_catches_an_unsound_beta(monkeypatch):
     real = cp.max_beta
 
     def optimistic(lft, delta, *, norm_bound=None, **kw):
-        import dataclasses
-
         nb = dataclasses.replace(norm_bound, entrywise_upper=norm_bound.entrywise_lower * 0.9)
         return real(lft, delta, norm_bound=nb, **kw)
 
@@ -318,8 +323,6 @@ def test_campaign_catches_an_optimistic_known_delta_beta(monkeypatch):
     real = cp.known_delta_beta
 
     def optimistic(lft, Delta, **kw):
-        import dataclasses
-
         kd = real(lft, Delta, **kw)
         return dataclasses.replace(kd, beta=kd.beta * 3, beta_upper=kd.beta_upper * 3)
 
