@@ -119,6 +119,11 @@ SDP_SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS")
 #: Zeros of the minimum-phase weight are kept inside this radius (``W^{-1}`` stays well
 #: conditioned; the normalisation of :func:`fit_uncertainty_weight` restores the bound).
 MAX_ZERO_RADIUS = 0.999
+#: Bound on the tries of :func:`scaled_norm_l2` to find a verified gamma above ``||P11 S||_inf``
+#: (factor 1.5 each: up to about 3e3 times it).
+_MAX_EXPANSIONS = 20
+#: Bound on the bisection steps of :func:`max_beta_l2` and :func:`scaled_norm_l2`.
+_MAX_BISECTIONS = 200
 #: Largest number of row selections enumerated by ``max_beta_linf_structured(method="perron")``.
 MAX_SELECTIONS = 200_000
 
@@ -394,11 +399,28 @@ def _solve_lmi(st: _Structure, scales: np.ndarray, solver: str, counter: list[in
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             prob.solve(solver=getattr(cp, solver), **opts)
-    except cp.error.SolverError:
+    except cp.error.SolverError as exc:
+        # a crash is not "no D-scales exist": hiding it as infeasible gave "not certified" with a
+        # false reason, and sent scaled_norm_l2's bracketing loop to gamma = inf
+        raise SolverError(
+            f"cvxpy SDP solver {solver} failed on the scaled small-gain LMI: {exc}; try another "
+            f"solver= (one of {SDP_SOLVERS})"
+        ) from exc
+    if prob.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+        # the solver's claim that this LMI has no solution: only ever used to lower beta (or
+        # gamma) and reported as uncertified; at beta = 0 _reason_l2 checks it independently
         return fail
-    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or t.value is None:
-        return fail
-    tv = float(t.value)
+    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        raise SolverError(
+            f"cvxpy SDP solver {solver} returned status {prob.status!r} on the scaled small-gain "
+            f"LMI; try another solver= (one of {SDP_SOLVERS})"
+        )
+    tv = math.nan if t.value is None else float(t.value)
+    if math.isnan(tv):
+        raise SolverError(
+            f"cvxpy SDP solver {solver} reported status {prob.status!r} but no value for the "
+            f"LMI margin t; try another solver= (one of {SDP_SOLVERS})"
+        )
     if not tv > 0.0:
         return _Attempt(False, tv, None, None, None, P, row_of, col_of, scales)
     Xv = np.asarray(X.value, dtype=float)
@@ -671,6 +693,11 @@ def max_beta_l2(
     ------
     InputError, DimensionError
         On bad arguments.
+    SolverError
+        If the SDP solver fails (an exception or a status other than optimal, inaccurate
+        optimal or infeasible), or if its answer at ``beta = 0`` contradicts the certified
+        condition ``delta ||P_pq||_inf < 1`` of a single uncertainty block. A failing solver is
+        never reported as "not certified".
 
     Examples
     --------
@@ -692,7 +719,7 @@ def max_beta_l2(
 
     a0 = attempt(0.0)
     if not a0.ok:
-        return _not_certified(st, H, counter[0], solver, _reason_l2(st))
+        return _not_certified(st, H, counter[0], solver, _reason_l2(st, a0, solver))
     lo, lo_att = 0.0, a0
     hi = 1.0
     infeasible = math.inf
@@ -715,8 +742,12 @@ def max_beta_l2(
                 lo, lo_att = mid, a
             else:
                 hi = mid
-        while lo > 0.0 and hi - lo > rtol * hi:
-            mid = math.sqrt(lo * hi) if hi / lo > 4 else 0.5 * (lo + hi)
+        for _ in range(_MAX_BISECTIONS):
+            if lo == 0.0 or hi - lo <= rtol * hi:
+                break
+            mid = math.sqrt(lo) * math.sqrt(hi) if hi / lo > 4 else 0.5 * (lo + hi)
+            if not lo < mid < hi:  # adjacent floats: rtol is below rounding
+                break
             a = attempt(mid)
             if a.ok:
                 lo, lo_att = mid, a
@@ -748,16 +779,46 @@ def max_beta_l2(
     )
 
 
-def _reason_l2(st: _Structure) -> str:
+def _reason_l2(st: _Structure, a0: _Attempt, solver: str) -> str:
+    """Why ``beta = 0`` failed, claiming no more than is proven without the solver.
+
+    The diagonal blocks ``P_pq,b`` are invariant under the block-scalar D-scaling, so
+    ``delta_b ||P_pq,b||_inf >= 1`` (certified lower bound) proves that no D-scales exist. With
+    one uncertainty block that condition is also sufficient (the scaling cancels): if
+    ``delta ||P_pq||_inf < 1`` is certified, the SDP's failure contradicts it and is raised.
+    """
     rows, cols = st.row_blocks(), st.col_blocks()
-    parts = []
+    parts, proven, below = [], [], True
     for b in range(st.k - 1):
         Pb = st.P11[rows[b], cols[b]]
-        hb = hinf_norm(Pb) if Pb.nstates else None
-        g = hb.lower if hb else float(np.linalg.norm(Pb.D, 2))
-        parts.append(f"delta_{b} ||P_pq,{b}||_inf = {st.delta[b] * g:.6g}")
-    return ("no beta >= 0 is certified: the scaled test fails already for the uncertainty "
-            "loop alone (M_LTV = 0); " + ", ".join(parts))
+        if Pb.nstates:
+            hb = hinf_norm(Pb)
+            lo, up = st.delta[b] * hb.lower, st.delta[b] * hb.upper
+        else:
+            lo = up = st.delta[b] * float(np.linalg.norm(Pb.D, 2))
+        parts.append(f"delta_{b} ||P_pq,{b}||_inf = {lo:.6g}" if f"{up:.6g}" == f"{lo:.6g}"
+                     else f"delta_{b} ||P_pq,{b}||_inf in [{lo:.6g}, {up:.6g}]")
+        if lo >= 1.0:
+            proven.append(b)
+        below = below and up < 1.0
+    if proven:
+        return ("no beta >= 0 is certified: the scaled test fails already for the uncertainty "
+                "loop alone (M_LTV = 0): delta_b ||P_pq,b||_inf >= 1 (certified lower bound, "
+                "not changed by D-scales) for block(s) "
+                f"{', '.join(str(b) for b in proven)}; " + ", ".join(parts))
+    what = (f"the SDP solver {solver} found no D-scales" if not a0.t > 0.0 else
+            "the SDP's D-scales failed the solver-free LMI check")
+    if st.k == 2 and below:
+        err, verdict = ((SolverError, "the SDP's answer contradicts it") if not a0.t > 0.0 else
+                        (NumericalError, "the certificate could not be verified"))
+        raise err(
+            f"at beta = 0 {what}, but the scaled test for one uncertainty block is "
+            f"delta ||P_pq||_inf < 1 and {parts[0]} < 1 (certified, hinf_norm): {verdict}; "
+            f"try another solver= (one of {SDP_SOLVERS})"
+        )
+    return (f"no beta >= 0 is certified: at beta = 0 (M_LTV = 0) {what} (not proven "
+            "impossible: the certified necessary conditions delta_b ||P_pq,b||_inf < 1 do not "
+            "decide it); " + ", ".join(parts))
 
 
 def _not_certified(st: _Structure, H: int, solves: int, solver: str, reason: str
@@ -858,6 +919,12 @@ def scaled_norm_l2(
     -------
     ScaledNormL2
 
+    Raises
+    ------
+    SolverError
+        If the SDP solver fails (exception or unusable status), or finds no verified D-scales
+        even well above ``||P11 S||_inf`` (where ``D = I`` works), so no bracket exists.
+
     Examples
     --------
     >>> from robust_oco_cert import build_lft
@@ -875,14 +942,30 @@ def scaled_norm_l2(
     counter = [0]
     P = st.P11
     Pn = DiscreteSystem(P.A, P.B * s[st.col_of][None, :], P.C, P.D * s[st.col_of][None, :])
-    hi = hinf_norm(Pn).upper * (1.0 + 1e-6)  # D = I is a candidate
-    hi_att = _solve_lmi(st, s / hi, solver, counter)
-    while not hi_att.ok:
+    hi0 = hinf_norm(Pn).upper * (1.0 + 1e-6)  # D = I is a candidate
+    if not (0.0 < hi0 < math.inf):
+        raise NumericalError(f"||P11 S||_inf <= {hi0!r}: no positive, finite gamma to bisect from")
+    # D = I passes in exact arithmetic at hi0; allow the SDP some slack, but bounded: a loop
+    # without end ran to gamma = inf (and a NaN bracket) when every solve failed
+    hi, hi_att = hi0, _solve_lmi(st, s / hi0, solver, counter)
+    for _ in range(_MAX_EXPANSIONS):
+        if hi_att.ok:
+            break
         hi *= 1.5
         hi_att = _solve_lmi(st, s / hi, solver, counter)
+    if not hi_att.ok:
+        raise SolverError(
+            f"the SDP solver {solver} found no verified D-scales even at gamma = {hi:.6g} "
+            f"({hi / hi0:.3g} times ||P11 S||_inf, where D = I already works): cannot bracket "
+            f"the scaled norm; try another solver= (one of {SDP_SOLVERS})"
+        )
     lo = 0.0
-    while hi - lo > rtol * hi:
+    for _ in range(_MAX_BISECTIONS):
+        if hi - lo <= rtol * hi or hi < 1e-12 * hi0:  # converged, or tends to 0
+            break
         mid = 0.5 * (lo + hi) if lo > 0 else 0.5 * hi
+        if not lo < mid < hi:  # adjacent floats: rtol is below rounding
+            break
         a = _solve_lmi(st, s / mid, solver, counter)
         if a.ok:
             hi, hi_att = mid, a

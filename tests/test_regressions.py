@@ -360,3 +360,53 @@ def test_bug19_gp_scale_does_not_overflow():
         s, val = best_scale(bs, 0.0, beta, method="lp")
         ref_s, ref = best_scale(bs, 0.0, beta, method="perron")
         assert 0 < s < math.inf and val == pytest.approx(ref, rel=1e-6)
+
+
+# Bug 21 (code review, l2cert._solve_lmi): a cvxpy SolverError, or a status such as
+# solver_error / user_limit, was taken as "the LMI is not feasible". With a broken solver
+# max_beta_l2 answered "not certified: the scaled test fails already for the uncertainty loop
+# alone ... = 0.691304" (a number below 1, i.e. the loop passes), and scaled_norm_l2 multiplied
+# gamma by 1.5 until it overflowed and returned gamma = inf with a NaN bracket. Fix: a solver
+# exception or an unusable status is our SolverError (chained from cvxpy's, naming the solver,
+# suggesting solver=); an infeasible status stays "no certificate here", but a "not certified"
+# at beta = 0 states only what hinf_norm proves (and an SDP contradicting the certified
+# delta ||P_pq||_inf < 1 of one block is a SolverError); every loop is bounded.
+def _crashing_solve(self, *args, **kwargs):
+    raise cp.error.SolverError("injected SDP crash")
+
+
+def _l2_calls():
+    from robust_oco_cert.l2cert import scaled_norm_l2
+
+    lft = build_lft(0.9, 0.1, 0.15)
+    return (lambda: roc.max_beta_l2(lft, 5.3), lambda: scaled_norm_l2(lft, 5.3, 0.5, rtol=1e-3))
+
+
+def test_bug21_l2_solver_crash_is_our_error_not_not_certified(monkeypatch):
+    calls = _l2_calls()
+    monkeypatch.setattr(cp.Problem, "solve", _crashing_solve)
+    for call in calls:
+        with pytest.raises(roc.SolverError, match="CLARABEL.*solver=") as info:
+            call()
+        assert isinstance(info.value.__cause__, cp.error.SolverError)
+
+
+@pytest.mark.parametrize("status", [cp.SOLVER_ERROR, cp.USER_LIMIT, cp.UNBOUNDED, cp.INFEASIBLE])
+def test_bug21_l2_unusable_or_false_status_is_our_error(status, monkeypatch):
+    calls = _l2_calls()
+
+    def fake(self, *args, **kwargs):
+        self._status = status
+
+    monkeypatch.setattr(cp.Problem, "solve", fake)
+    monkeypatch.setattr(cp.Problem, "status", property(lambda self: self._status))
+    for call in calls:  # INFEASIBLE: delta ||P_pq||_inf = 0.69 < 1 is certified, D = I works
+        with pytest.raises(roc.SolverError, match="solver="):
+            call()
+
+
+def test_bug21_genuine_l2_not_certified_states_what_is_proven():
+    ex = roc.lai_seiler("scaled")  # delta ||P_pq||_inf = 1.446 >= 1
+    cert = roc.max_beta_l2(ex.lft(), roc.hinf_norm(ex.Delta).upper)
+    assert not cert.certified and "certified lower bound" in cert.reason
+    assert "1.44625" in cert.reason
