@@ -840,17 +840,24 @@ class ScaledNormL2:
     ----------
     gamma : float
         Verified: with the returned D-scales the LMI for ``P~11 / gamma`` passes the solver-free
-        check, so ``||P~11||_inf < gamma``.
+        check, so ``inf_D ||P~11||_inf <= ||P~11||_inf < gamma``.
     gamma_infeasible : float
-        Largest tested ``gamma`` at which the SDP found no D-scales (solver's claim).
+        Largest tested ``gamma`` at which no verified D-scales were found (the SDP's claim, not
+        certified; ``0`` if every tested ``gamma`` passed). Not a proven lower bound on the
+        infimum; ``scaled_hinf`` may even lie below it when the LMI check failed at that
+        ``gamma`` for want of margin.
     d_scales : ndarray
         Block scalings (last block normalised to 1).
     scaled_hinf : HinfBound
-        Certified bracket of ``||P~11||_inf`` at the returned D-scales.
+        Certified bracket of ``||P~11||_inf`` at the returned D-scales, by
+        :func:`~robust_oco_cert.hinf.hinf_norm` independently of the LMI; its lower end is
+        ``< gamma`` (checked).
     scaled_hinf_control : float
-        python-control's value for the same system.
+        python-control's value for the same system (not certified; compared, not checked).
     sdp_solves : int
         Number of SDPs solved.
+    independent_agree : bool
+        ``|control - hinf.lower| <= 1e-6 * control`` (relative, on ``P~11 / gamma``).
 
     Examples
     --------
@@ -866,6 +873,7 @@ class ScaledNormL2:
     scaled_hinf: HinfBound
     scaled_hinf_control: float
     sdp_solves: int
+    independent_agree: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
@@ -874,6 +882,7 @@ class ScaledNormL2:
             "d_scales": self.d_scales.tolist(),
             "scaled_hinf": {"lower": self.scaled_hinf.lower, "upper": self.scaled_hinf.upper},
             "scaled_hinf_control": self.scaled_hinf_control, "sdp_solves": self.sdp_solves,
+            "independent_agree": self.independent_agree,
         }
 
     def __repr__(self) -> str:
@@ -897,10 +906,14 @@ def scaled_norm_l2(
     """Best constant-D-scaled H-infinity norm ``inf_D ||D^{-1} P11 S D||_inf`` (SDP + bisection).
 
     ``||P~11|| < gamma`` iff the scaled test passes for the scales ``S / gamma``, so the infimum
-    is found by bisection on ``gamma`` over the verified LMI of :func:`max_beta_l2`. The returned
-    D-scales are then checked independently: the H-infinity norm of ``P~11`` by
-    :func:`~robust_oco_cert.hinf.hinf_norm` and by python-control must lie in
-    ``[gamma_infeasible, gamma]`` (the bisection bracket, relative width ``rtol``).
+    is found by bisection on ``gamma`` over the verified LMI of :func:`max_beta_l2`. What is
+    proven is ``gamma``: the LMI for ``P~11 / gamma`` with the returned D-scales passes the
+    solver-free check. The same scaled system is then bracketed independently by
+    :func:`~robust_oco_cert.hinf.hinf_norm`: if its certified lower end is ``>= gamma`` the two
+    contradict each other and :class:`~robust_oco_cert.NumericalError` is raised. Its
+    bracket is returned as ``scaled_hinf``. python-control's value is only reported
+    (``scaled_hinf_control``, ``independent_agree``). ``gamma_infeasible``, the bottom of the
+    bisection bracket, is the SDP's claim and is not checked.
 
     Parameters
     ----------
@@ -924,6 +937,8 @@ def scaled_norm_l2(
     SolverError
         If the SDP solver fails (exception or unusable status), or finds no verified D-scales
         even well above ``||P11 S||_inf`` (where ``D = I`` works), so no bracket exists.
+    NumericalError
+        If the independent H-infinity bracket contradicts the verified LMI.
 
     Examples
     --------
@@ -971,17 +986,27 @@ def scaled_norm_l2(
             hi, hi_att = mid, a
         else:
             lo = mid
-    ind = _independent(hi_att, bound=math.inf)
+    # the proven claim is the solver-free LMI check of hi_att: ||P~11 / gamma||_inf < 1. The
+    # certified H-infinity bracket of the same scaled system, computed independently, must
+    # not contradict it (its lower end is an evaluated sigma_max, rounded down)
+    ind = _independent(hi_att)
     assert ind.hinf is not None and ind.control is not None
-    # the scaled system of the attempt is P~11 / gamma; rescale to P~11
+    if not ind.consistent:
+        raise NumericalError(
+            f"the LMI check certified ||P~11||_inf < gamma = {hi:.9g}, but hinf_norm finds "
+            f"||P~11||_inf >= {ind.hinf.lower * hi:.9g} at the same D-scales; please report this"
+        )
+    # the scaled system of the attempt is P~11 / gamma; rescale to P~11 (rounded outwards)
     hb = ind.hinf
-    scaled = HinfBound(lower=hb.lower * hi, upper=hb.upper * hi, peak_frequency=hb.peak_frequency,
+    scaled = HinfBound(lower=float(np.nextafter(hb.lower * hi, 0.0)),
+                       upper=float(_round_up(hb.upper * hi, 1)),
+                       peak_frequency=hb.peak_frequency,
                        method=hb.method + " (times gamma)", system=hb.system,
                        certificate=hb.certificate, check=hb.check, rtol=hb.rtol,
                        evaluations=hb.evaluations)
     return ScaledNormL2(gamma=hi, gamma_infeasible=lo, d_scales=_frozen(_d_scales(hi_att)),
                         scaled_hinf=scaled, scaled_hinf_control=ind.control * hi,
-                        sdp_solves=counter[0])
+                        sdp_solves=counter[0], independent_agree=ind.agree)
 
 
 # ============================================================================================

@@ -410,3 +410,27 @@ def test_bug21_genuine_l2_not_certified_states_what_is_proven():
     cert = roc.max_beta_l2(ex.lft(), roc.hinf_norm(ex.Delta).upper)
     assert not cert.certified and "certified lower bound" in cert.reason
     assert "1.44625" in cert.reason
+
+
+# Bug 22 (code review, scaled_norm_l2): the docstring promised that the independent H-infinity
+# norms of the scaled system lie in [gamma_infeasible, gamma], but the code called
+# _independent(bound=inf), never compared and dropped `agree`: an H-infinity bracket above the
+# claimed gamma was returned as is. Fix: the certified hinf_norm bracket of the same scaled
+# system must have its lower end below gamma (else NumericalError); gamma itself comes from
+# the solver-free LMI check; the docstring says exactly that (gamma_infeasible is the SDP's
+# claim, python-control is reported in scaled_hinf_control / independent_agree, not checked).
+def test_bug22_scaled_norm_l2_checks_the_independent_bracket(monkeypatch):
+    from robust_oco_cert import l2cert
+
+    lft = build_lft(0.9, 0.1, 0.15)
+    sn = l2cert.scaled_norm_l2(lft, 5.3, 0.5, rtol=1e-3)
+    assert sn.scaled_hinf.lower < sn.gamma and sn.independent_agree
+    real = l2cert._hinf_loose
+
+    def contradicting(S):  # as if the LMI check had passed a system of norm 1.5 gamma
+        hb = real(S)
+        return dataclasses.replace(hb, lower=1.5 * hb.lower, upper=1.5 * hb.upper)
+
+    monkeypatch.setattr(l2cert, "_hinf_loose", contradicting)
+    with pytest.raises(roc.NumericalError, match="hinf_norm finds"):
+        l2cert.scaled_norm_l2(lft, 5.3, 0.5, rtol=1e-3)
