@@ -945,7 +945,7 @@ class MarginReport:
                 f"  per-step bound ||M_t||_2    : {f(c.beta_step)}  (= beta / sqrt(H), H = "
                 f"{self.H}; impose with project_spectral_ball)",
                 f"  SDP infeasible from         : {f(c.beta_infeasible)}  (solver's claim, "
-                "not certified)",
+                "not certified: no proven bracket top in l2)",
                 f"  D-scales (d_Delta, d_M)     : {np.round(c.d_scales, 6).tolist()}",
                 f"  verified without solver     : {bool(c.verify())}",
             ]
@@ -957,6 +957,18 @@ class MarginReport:
         return "\n".join(lines)
 
 
+class _DefaultStr(str):
+    """A default that can be told from the same value given explicitly (by identity)."""
+
+
+class _DefaultFloat(float):
+    """A default that can be told from the same value given explicitly (by identity)."""
+
+
+_DEFAULT_METHOD = _DefaultStr("perron")
+_DEFAULT_STRICTNESS = _DefaultFloat(DEFAULT_STRICTNESS)
+
+
 def certify_margin(
     A: Any,
     B: Any,
@@ -965,10 +977,10 @@ def certify_margin(
     delta: float | None = None,
     Delta: Any = None,
     estimator: Estimator | None = None,
-    method: str = "perron",
+    method: str = _DEFAULT_METHOD,
     solver: str | None = None,
     rtol: float = 1e-9,
-    strictness: float = DEFAULT_STRICTNESS,
+    strictness: float = _DEFAULT_STRICTNESS,
     norm: str = "linf",
     H: int = 1,
 ) -> MarginReport:
@@ -988,8 +1000,18 @@ def certify_margin(
         certificate.
     estimator : Estimator, optional
         Default: the one-step reconstruction eq. (what).
-    method : {"perron", "lp", "bisection"}
-        How the largest ``beta`` is found (all agree; see :mod:`~robust_oco_cert.dscales`).
+    method : {"perron", "lp", "bisection"}, optional
+        How the largest ``beta`` is found (all agree; see :mod:`~robust_oco_cert.dscales`);
+        default ``"perron"``. l-inf only: with ``norm="l2"`` (one method, the KYP LMI) giving
+        it is an :class:`~robust_oco_cert.InputError`.
+    solver : str, optional
+        cvxpy solver: for ``method="lp"`` with ``norm="linf"``; the SDP solver of
+        :func:`~robust_oco_cert.l2cert.max_beta_l2` with ``norm="l2"`` (``"CLARABEL"``, the
+        default, or ``"SCS"``).
+    strictness : float, optional
+        ``eps`` of ``||P~11|| <= 1 - eps`` (default ``DEFAULT_STRICTNESS``). l-inf only: the l2
+        certificate is the strict LMI, so with ``norm="l2"`` giving it is an
+        :class:`~robust_oco_cert.InputError`.
     norm : {"linf", "l2"}
         ``"linf"``: the paper's induced l-inf version (``delta`` bounds ``||Delta||_{inf->inf}``,
         ``beta`` bounds the row sums of every ``M_t``). ``"l2"``: the induced l2 version by a KYP
@@ -1009,8 +1031,10 @@ def certify_margin(
         l-inf gain. Also the bracket top ``beta_upper``, D-scales, binding rows, the Theorem 1
         ``beta`` and, with ``Delta``, the :class:`KnownDeltaResult`. With ``norm="l2"``:
         ``beta`` bounds ``||M_LTV||_{2->2}``, ``l2`` holds the
-        :class:`~robust_oco_cert.L2Certificate` (no ``certificate``) and ``beta_upper`` is the
-        SDP's uncertified ``beta_infeasible``.
+        :class:`~robust_oco_cert.L2Certificate` (no ``certificate``) and ``beta_upper`` is
+        ``nan``: no proven bracket top is computed in l2 (the SDP's uncertified
+        ``beta_infeasible`` is in ``l2``). If the baseline does not stabilise the true plant,
+        both norms return "not certified" with that reason (and ``known_delta = None``).
 
     Examples
     --------
@@ -1020,13 +1044,29 @@ def certify_margin(
     >>> rep.status, round(rep.beta, 4), round(rep.known_delta.beta, 4)
     ('certified', 0.0534, 1.1789)
     """
-    check_options(method, "method", DSCALE_METHODS)
     check_options(norm, "norm", ("linf", "l2"))
+    if norm == "l2":
+        # no silent ignoring: what has an l2 meaning is passed on, the rest is refused
+        for name, value, default in (("method", method, _DEFAULT_METHOD),
+                                     ("strictness", strictness, _DEFAULT_STRICTNESS)):
+            if value is not default:
+                raise InputError(
+                    f"{name}={value!r} has no meaning with norm='l2' (the l2 margin is the "
+                    "strict KYP LMI, bisected on beta); leave it out"
+                )
+        if solver is not None and not isinstance(solver, str):
+            raise InputError(f"solver must be a cvxpy solver name or None; found {solver!r}")
+    check_options(method, "method", DSCALE_METHODS)
+    if method is _DEFAULT_METHOD:
+        method = "perron"
+    if strictness is _DEFAULT_STRICTNESS:
+        strictness = DEFAULT_STRICTNESS
     if delta is None and Delta is None:
         raise InputError("give delta (a bound on ||Delta||_inf->inf) or Delta (the uncertainty)")
     lft = build_lft(A, B, K, estimator=estimator)
     if norm == "l2":
-        return _certify_margin_l2(lft, delta, Delta, H, rtol)
+        return _certify_margin_l2(lft, delta, Delta, H, rtol,
+                                  "CLARABEL" if solver is None else solver.upper())
     known = None
     unstable_true_loop = ""
     delta_lower = None
@@ -1065,13 +1105,16 @@ def certify_margin(
 
 
 def _certify_margin_l2(
-    lft: Interconnection, delta: float | None, Delta: Any, H: int, rtol: float
+    lft: Interconnection, delta: float | None, Delta: Any, H: int, rtol: float, solver: str
 ) -> MarginReport:
     """``certify_margin(norm="l2")``: Theorem 2 in l2 (KYP LMI) and the known-Delta l2 bound."""
+    from .exceptions import NumericalError
     from .hinf import hinf_norm
     from .l2cert import known_delta_beta_l2, max_beta_l2
 
     known = None
+    unstable_true_loop = ""
+    covered = False  # is the given Delta certainly in the class ||Delta||_inf <= delta?
     if Delta is not None:
         Dsys = as_system(Delta, "Delta")
         hb = hinf_norm(Dsys)
@@ -1082,13 +1125,27 @@ def _certify_margin_l2(
             if delta < hb.lower:
                 raise InputError(f"delta = {delta!r} is below ||Delta||_H-inf >= {hb.lower:.9g}")
             source = "given (checked against Delta)"
-        known = known_delta_beta_l2(lft, Dsys)
+        covered = delta >= hb.upper
+        try:
+            known = known_delta_beta_l2(lft, Dsys)
+        except UnstableSystemError as exc:  # an answer, as on the l-inf path
+            unstable_true_loop = str(exc)
     else:
         delta = check_nonnegative(delta, "delta")
         source = "given"
-    res = max_beta_l2(lft, delta, H=H)
+    res = max_beta_l2(lft, delta, H=H, solver=solver)
+    reason = res.reason
+    if unstable_true_loop:
+        if res.certified and covered:
+            raise NumericalError(
+                f"max_beta_l2 certified beta = {res.beta:.6g} for ||Delta||_inf <= {delta:.9g}, "
+                f"which contains the given Delta, but {unstable_true_loop}; please report this"
+            )
+        # the given Delta is destabilising at beta = 0, so Theorem 2 cannot certify it either
+        reason = (reason + "; " if reason else "") + unstable_true_loop
     nb = linf_induced_norm(lft.P11, rtol=rtol)
     beta = res.beta if res.certified else math.nan
     d = (float(res.d_scales[0]), float(res.d_scales[-1])) if res.certified else (math.nan, 1.0)
-    return MarginReport(res.status, res.reason, beta, res.beta_infeasible, delta, source, d, (),
+    # beta_upper: l2 has no proven bracket top (res.beta_infeasible is the SDP's claim)
+    return MarginReport(res.status, reason, beta, math.nan, delta, source, d, (),
                         None, math.nan, known, nb, lft, "kyp-lmi", norm="l2", l2=res, H=H)

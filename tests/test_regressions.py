@@ -434,3 +434,44 @@ def test_bug22_scaled_norm_l2_checks_the_independent_bracket(monkeypatch):
     monkeypatch.setattr(l2cert, "_hinf_loose", contradicting)
     with pytest.raises(roc.NumericalError, match="hinf_norm finds"):
         l2cert.scaled_norm_l2(lft, 5.3, 0.5, rtol=1e-3)
+
+
+# Bug 23 (code review, certify_margin(norm="l2")): (a) method, solver and strictness were
+# silently ignored; (b) with lai_seiler("unit"), whose baseline does not stabilise G F, the l2
+# path raised UnstableSystemError where the l-inf path answers "not certified" with the
+# reason; (c) MarginReport.beta_upper held the SDP's uncertified beta_infeasible, where the
+# l-inf path holds a proven bracket top. Fix: solver= goes to the SDP, an explicit method= or
+# strictness= (no l2 meaning) is an InputError naming it; the unstable true loop is "not
+# certified" with the reason; beta_upper is nan on the l2 path (the SDP's number stays in
+# report.l2.beta_infeasible, labelled the solver's claim).
+@pytest.mark.parametrize("kwargs, name", [
+    ({"method": "perron"}, "method"), ({"method": "lp"}, "method"),
+    ({"strictness": 1e-9}, "strictness"), ({"solver": "OSQP"}, "solver"),
+])
+def test_bug23a_l2_refuses_arguments_it_cannot_honour(kwargs, name):
+    with pytest.raises(roc.InputError, match=name):
+        roc.certify_margin(0.9, 0.1, 0.15, delta=1.0, norm="l2", **kwargs)
+
+
+def test_bug23a_l2_passes_the_solver_on(capsys):
+    rep = roc.certify_margin(0.9, 0.1, 0.15, delta=100.0, norm="l2", solver="scs")
+    assert rep.l2.solver == "SCS"
+    assert main(["certify", "--example", "lai-seiler", "--norm", "l2", "--method", "lp"]) == 2
+    assert "method" in capsys.readouterr().err
+
+
+def test_bug23b_l2_unstable_true_loop_is_not_certified_like_linf():
+    ex = roc.lai_seiler("unit")
+    for norm in ("linf", "l2"):
+        rep = roc.certify_margin(ex.A, ex.B, ex.K, Delta=ex.Delta, norm=norm)
+        assert not rep.certified and rep.known_delta is None
+        assert "does not stabilise the true plant" in rep.reason
+
+
+def test_bug23c_l2_report_has_no_unproven_bracket_top():
+    ex = roc.lai_seiler()
+    rep = roc.certify_margin(ex.A, ex.B, ex.K, delta=5.3, norm="l2")
+    assert rep.certified and math.isnan(rep.beta_upper) and math.isnan(rep.to_dict()["beta_upper"])
+    assert rep.l2.beta_infeasible >= rep.beta  # the SDP's claim, still reported as such
+    text = str(rep)
+    assert "top of bracket" not in text and "no proven bracket top" in text
