@@ -244,9 +244,35 @@ def _solve(prob: Any, solver: str | None, *, gp: bool = False) -> None:
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
             prob.solve(solver=name, gp=gp, **opts)
     except cp.error.SolverError as exc:
+        if _cannot_solve(prob, name, gp):
+            # cvxpy says "The solver OSQP is not installed." for an installed QP solver asked
+            # to solve a GP: the solver is installed, it just cannot take this problem class
+            kind = ("a geometric program, GP: the best D-scale of method='lp'" if gp else
+                    "a linear program, LP: the largest beta of method='lp'")
+            raise SolverError(
+                f"solver {name!r} is installed but cannot solve this problem class ({kind}); "
+                "use a conic solver such as solver='CLARABEL' (the default) or 'SCS'"
+            ) from exc
         raise SolverError(f"cvxpy solver {name} failed: {exc}; try another solver=") from exc
     if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE, cp.UNBOUNDED):
         raise SolverError(f"cvxpy solver {name} returned status {prob.status!r}")
+
+
+def _cannot_solve(prob: Any, name: str, gp: bool) -> bool:
+    """Whether cvxpy refuses ``name`` for ``prob`` already when building the solving chain.
+
+    That is where cvxpy rejects a solver for the problem class (no solve happens there), so an
+    error there is "wrong kind of solver", while an error only in ``solve`` is a failure.
+    """
+    import cvxpy as cp
+
+    try:
+        prob.get_problem_data(solver=name, gp=gp)
+    except cp.error.SolverError:
+        return True
+    except Exception:  # anything else: not a diagnosis we can make
+        return False
+    return False
 
 
 def largest_beta(

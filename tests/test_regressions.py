@@ -475,3 +475,24 @@ def test_bug23c_l2_report_has_no_unproven_bracket_top():
     assert rep.l2.beta_infeasible >= rep.beta  # the SDP's claim, still reported as such
     text = str(rep)
     assert "top of bracket" not in text and "no proven bracket top" in text
+
+
+# Bug 24 (code review, dscales._solve): certify(method="lp", solver="OSQP") failed with "solver
+# OSQP ... is not installed" (cvxpy's wording) although OSQP is installed: it cannot solve the
+# geometric program of the best D-scale. Fix: when cvxpy refuses the solver already while
+# building the solving chain, the SolverError (chained from cvxpy's) says the solver is
+# installed but cannot solve this problem class (GP/LP); other failures say "failed".
+@pytest.mark.skipif("OSQP" not in cp.installed_solvers(), reason="needs OSQP")
+def test_bug24_wrong_class_of_solver_is_not_called_not_installed():
+    lft = build_lft(0.9, 0.1, 0.15)
+    with pytest.raises(roc.SolverError, match="installed but cannot solve this problem "
+                                              r"class \(a geometric program") as info:
+        certify(lft, 1.0, 1.0, method="lp", solver="OSQP")
+    assert "not installed" not in str(info.value)
+    assert isinstance(info.value.__cause__, cp.error.SolverError)
+
+
+def test_bug24_a_crash_is_still_a_failure(monkeypatch):
+    monkeypatch.setattr(cp.Problem, "solve", _crashing_solve)
+    with pytest.raises(roc.SolverError, match="CLARABEL failed"):
+        certify(build_lft(0.9, 0.1, 0.15), 1.0, 1.0, method="lp")
