@@ -360,3 +360,139 @@ def test_bug19_gp_scale_does_not_overflow():
         s, val = best_scale(bs, 0.0, beta, method="lp")
         ref_s, ref = best_scale(bs, 0.0, beta, method="perron")
         assert 0 < s < math.inf and val == pytest.approx(ref, rel=1e-6)
+
+
+# Bug 21 (code review, l2cert._solve_lmi): a cvxpy SolverError, or a status such as
+# solver_error / user_limit, was taken as "the LMI is not feasible". With a broken solver
+# max_beta_l2 answered "not certified: the scaled test fails already for the uncertainty loop
+# alone ... = 0.691304" (a number below 1, i.e. the loop passes), and scaled_norm_l2 multiplied
+# gamma by 1.5 until it overflowed and returned gamma = inf with a NaN bracket. Fix: a solver
+# exception or an unusable status is our SolverError (chained from cvxpy's, naming the solver,
+# suggesting solver=); an infeasible status stays "no certificate here", but a "not certified"
+# at beta = 0 states only what hinf_norm proves (and an SDP contradicting the certified
+# delta ||P_pq||_inf < 1 of one block is a SolverError); every loop is bounded.
+def _crashing_solve(self, *args, **kwargs):
+    raise cp.error.SolverError("injected SDP crash")
+
+
+def _l2_calls():
+    from robust_oco_cert.l2cert import scaled_norm_l2
+
+    lft = build_lft(0.9, 0.1, 0.15)
+    return (lambda: roc.max_beta_l2(lft, 5.3), lambda: scaled_norm_l2(lft, 5.3, 0.5, rtol=1e-3))
+
+
+def test_bug21_l2_solver_crash_is_our_error_not_not_certified(monkeypatch):
+    calls = _l2_calls()
+    monkeypatch.setattr(cp.Problem, "solve", _crashing_solve)
+    for call in calls:
+        with pytest.raises(roc.SolverError, match="CLARABEL.*solver=") as info:
+            call()
+        assert isinstance(info.value.__cause__, cp.error.SolverError)
+
+
+@pytest.mark.parametrize("status", [cp.SOLVER_ERROR, cp.USER_LIMIT, cp.UNBOUNDED, cp.INFEASIBLE])
+def test_bug21_l2_unusable_or_false_status_is_our_error(status, monkeypatch):
+    calls = _l2_calls()
+
+    def fake(self, *args, **kwargs):
+        self._status = status
+
+    monkeypatch.setattr(cp.Problem, "solve", fake)
+    monkeypatch.setattr(cp.Problem, "status", property(lambda self: self._status))
+    for call in calls:  # INFEASIBLE: delta ||P_pq||_inf = 0.69 < 1 is certified, D = I works
+        with pytest.raises(roc.SolverError, match="solver="):
+            call()
+
+
+def test_bug21_genuine_l2_not_certified_states_what_is_proven():
+    ex = roc.lai_seiler("scaled")  # delta ||P_pq||_inf = 1.446 >= 1
+    cert = roc.max_beta_l2(ex.lft(), roc.hinf_norm(ex.Delta).upper)
+    assert not cert.certified and "certified lower bound" in cert.reason
+    assert "1.44625" in cert.reason
+
+
+# Bug 22 (code review, scaled_norm_l2): the docstring promised that the independent H-infinity
+# norms of the scaled system lie in [gamma_infeasible, gamma], but the code called
+# _independent(bound=inf), never compared and dropped `agree`: an H-infinity bracket above the
+# claimed gamma was returned as is. Fix: the certified hinf_norm bracket of the same scaled
+# system must have its lower end below gamma (else NumericalError); gamma itself comes from
+# the solver-free LMI check; the docstring says exactly that (gamma_infeasible is the SDP's
+# claim, python-control is reported in scaled_hinf_control / independent_agree, not checked).
+def test_bug22_scaled_norm_l2_checks_the_independent_bracket(monkeypatch):
+    from robust_oco_cert import l2cert
+
+    lft = build_lft(0.9, 0.1, 0.15)
+    sn = l2cert.scaled_norm_l2(lft, 5.3, 0.5, rtol=1e-3)
+    assert sn.scaled_hinf.lower < sn.gamma and sn.independent_agree
+    real = l2cert._hinf_loose
+
+    def contradicting(S):  # as if the LMI check had passed a system of norm 1.5 gamma
+        hb = real(S)
+        return dataclasses.replace(hb, lower=1.5 * hb.lower, upper=1.5 * hb.upper)
+
+    monkeypatch.setattr(l2cert, "_hinf_loose", contradicting)
+    with pytest.raises(roc.NumericalError, match="hinf_norm finds"):
+        l2cert.scaled_norm_l2(lft, 5.3, 0.5, rtol=1e-3)
+
+
+# Bug 23 (code review, certify_margin(norm="l2")): (a) method, solver and strictness were
+# silently ignored; (b) with lai_seiler("unit"), whose baseline does not stabilise G F, the l2
+# path raised UnstableSystemError where the l-inf path answers "not certified" with the
+# reason; (c) MarginReport.beta_upper held the SDP's uncertified beta_infeasible, where the
+# l-inf path holds a proven bracket top. Fix: solver= goes to the SDP, an explicit method= or
+# strictness= (no l2 meaning) is an InputError naming it; the unstable true loop is "not
+# certified" with the reason; beta_upper is nan on the l2 path (the SDP's number stays in
+# report.l2.beta_infeasible, labelled the solver's claim).
+@pytest.mark.parametrize("kwargs, name", [
+    ({"method": "perron"}, "method"), ({"method": "lp"}, "method"),
+    ({"strictness": 1e-9}, "strictness"), ({"solver": "OSQP"}, "solver"),
+])
+def test_bug23a_l2_refuses_arguments_it_cannot_honour(kwargs, name):
+    with pytest.raises(roc.InputError, match=name):
+        roc.certify_margin(0.9, 0.1, 0.15, delta=1.0, norm="l2", **kwargs)
+
+
+def test_bug23a_l2_passes_the_solver_on(capsys):
+    rep = roc.certify_margin(0.9, 0.1, 0.15, delta=100.0, norm="l2", solver="scs")
+    assert rep.l2.solver == "SCS"
+    assert main(["certify", "--example", "lai-seiler", "--norm", "l2", "--method", "lp"]) == 2
+    assert "method" in capsys.readouterr().err
+
+
+def test_bug23b_l2_unstable_true_loop_is_not_certified_like_linf():
+    ex = roc.lai_seiler("unit")
+    for norm in ("linf", "l2"):
+        rep = roc.certify_margin(ex.A, ex.B, ex.K, Delta=ex.Delta, norm=norm)
+        assert not rep.certified and rep.known_delta is None
+        assert "does not stabilise the true plant" in rep.reason
+
+
+def test_bug23c_l2_report_has_no_unproven_bracket_top():
+    ex = roc.lai_seiler()
+    rep = roc.certify_margin(ex.A, ex.B, ex.K, delta=5.3, norm="l2")
+    assert rep.certified and math.isnan(rep.beta_upper) and math.isnan(rep.to_dict()["beta_upper"])
+    assert rep.l2.beta_infeasible >= rep.beta  # the SDP's claim, still reported as such
+    text = str(rep)
+    assert "top of bracket" not in text and "no proven bracket top" in text
+
+
+# Bug 24 (code review, dscales._solve): certify(method="lp", solver="OSQP") failed with "solver
+# OSQP ... is not installed" (cvxpy's wording) although OSQP is installed: it cannot solve the
+# geometric program of the best D-scale. Fix: when cvxpy refuses the solver already while
+# building the solving chain, the SolverError (chained from cvxpy's) says the solver is
+# installed but cannot solve this problem class (GP/LP); other failures say "failed".
+@pytest.mark.skipif("OSQP" not in cp.installed_solvers(), reason="needs OSQP")
+def test_bug24_wrong_class_of_solver_is_not_called_not_installed():
+    lft = build_lft(0.9, 0.1, 0.15)
+    with pytest.raises(roc.SolverError, match="installed but cannot solve this problem "
+                                              r"class \(a geometric program") as info:
+        certify(lft, 1.0, 1.0, method="lp", solver="OSQP")
+    assert "not installed" not in str(info.value)
+    assert isinstance(info.value.__cause__, cp.error.SolverError)
+
+
+def test_bug24_a_crash_is_still_a_failure(monkeypatch):
+    monkeypatch.setattr(cp.Problem, "solve", _crashing_solve)
+    with pytest.raises(roc.SolverError, match="CLARABEL failed"):
+        certify(build_lft(0.9, 0.1, 0.15), 1.0, 1.0, method="lp")
