@@ -469,6 +469,7 @@ def certify(
     delta = check_nonnegative(delta, "delta")
     beta = check_nonnegative(beta, "beta", allow_inf=True)
     check_options(method, "method", DSCALE_METHODS)
+    _check_solver_use(method, solver)
     nb = _norms_of(lft, rtol, norm_bound)
     bs = block_sums(nb.entrywise_upper, lft.nu)
     if beta == math.inf:
@@ -476,6 +477,13 @@ def certify(
     else:
         s, _ = best_scale(bs, delta, beta, method=method, solver=solver)
     return _certificate_at(lft, nb, bs, delta, beta, s, method)
+
+
+def _check_solver_use(method: str, solver: Any) -> None:
+    """``solver=`` picks the cvxpy solver of ``method="lp"``; elsewhere it would be ignored."""
+    if solver is not None and method != "lp":
+        raise InputError(f"solver={solver!r} applies to method='lp' only; method={method!r} "
+                         "uses no solver")
 
 
 def _certificate_at(
@@ -613,6 +621,7 @@ def max_beta(
     if dl > delta:
         raise InputError(f"delta_lower = {dl!r} exceeds delta = {delta!r}")
     check_options(method, "method", DSCALE_METHODS)
+    _check_solver_use(method, solver)
     nb = _norms_of(lft, rtol, norm_bound)
     bs_up = block_sums(nb.entrywise_upper, lft.nu)
     bs_lo = block_sums(nb.entrywise_lower, lft.nu)

@@ -1181,6 +1181,20 @@ def _beta_sup_perron(a: np.ndarray, rb: tuple[np.ndarray, ...], s: np.ndarray
     return best, best_sel, ""
 
 
+def _lp_solver(solver: Any) -> str:
+    """Return the cvxpy name (upper case) of an installed solver; InputError otherwise."""
+    import cvxpy as cp
+
+    if not isinstance(solver, str):
+        raise InputError(f"solver must be a cvxpy solver name; found {solver!r}")
+    name = solver.upper()
+    if name not in cp.installed_solvers():
+        raise InputError(
+            f"solver {solver!r} is not installed for cvxpy; installed: {cp.installed_solvers()}"
+        )
+    return name
+
+
 def _beta_sup_lp(a: np.ndarray, rb: tuple[np.ndarray, ...], s: np.ndarray, solver: str
                  ) -> float:
     """SPEC section 4 LP generalised to k blocks: ``d_M = 1``, maximise ``beta``."""
@@ -1198,16 +1212,19 @@ def _beta_sup_lp(a: np.ndarray, rb: tuple[np.ndarray, ...], s: np.ndarray, solve
         cons.append(lhs <= (d[b] if b < M else 1.0))
     prob = cp.Problem(cp.Maximize(beta), cons)
     try:
-        prob.solve(solver=getattr(cp, solver))
+        prob.solve(solver=solver)
     except cp.error.SolverError as exc:
         raise SolverError(f"the l_inf LP failed ({exc}); use method='perron'") from exc
     if prob.status == cp.UNBOUNDED:
         return math.inf
-    if prob.status in (cp.INFEASIBLE,):
-        return 0.0
+    # beta = 0, d = 0 is always feasible: any other status, INFEASIBLE included, is a failure
     if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or beta.value is None:
-        raise SolverError(f"the l_inf LP returned status {prob.status!r}; use method='perron'")
-    return float(beta.value)
+        raise SolverError(f"cvxpy solver {solver} returned status {prob.status!r} for the l_inf "
+                          "LP, which is always feasible (beta = 0); use method='perron'")
+    out = float(beta.value)
+    if not (out >= 0.0):  # nan or negative: a broken solver (re-verification would catch it)
+        raise SolverError(f"cvxpy solver {solver} returned beta = {out!r}; use method='perron'")
+    return out
 
 
 def _policy_d(a: np.ndarray, rb: tuple[np.ndarray, ...], s: np.ndarray
@@ -1315,6 +1332,7 @@ def max_beta_linf_structured(
         raise InputError(f"scales must be nonnegative; found {s.tolist()}")
     check_options(method, "method", ("perron", "lp"))
     margin = check_positive(margin, "margin")
+    solver = _lp_solver(solver)
     a = _aggregate(N, cb)
     s_full = np.append(s, 1.0)
     beta_sup, sel, why = _beta_sup_perron(a, rb, s_full)
@@ -1366,6 +1384,7 @@ def max_beta_linf_blocks(
     weight: Any = None,
     rtol: float = 1e-9,
     method: str = "perron",
+    solver: str = "CLARABEL",
 ) -> LinfStructuredResult:
     """:func:`max_beta_linf_structured` for an interconnection (structured and/or weighted Delta).
 
@@ -1383,6 +1402,8 @@ def max_beta_linf_blocks(
     rtol : float, optional
         Passed to :func:`linf_induced_norm`.
     method : {"perron", "lp"}, optional
+    solver : str, optional
+        cvxpy LP solver for ``method="lp"``.
 
     Returns
     -------
@@ -1404,7 +1425,7 @@ def max_beta_linf_blocks(
     nb = linf_induced_norm(st.P11, rtol=rtol, tail="per_row")
     return max_beta_linf_structured(
         nb.entrywise_upper, st.row_blocks(), st.col_blocks(), st.delta,
-        N_lower=nb.entrywise_lower, method=method,
+        N_lower=nb.entrywise_lower, method=method, solver=solver,
     )
 
 

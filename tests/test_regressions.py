@@ -496,3 +496,55 @@ def test_bug24_a_crash_is_still_a_failure(monkeypatch):
     monkeypatch.setattr(cp.Problem, "solve", _crashing_solve)
     with pytest.raises(roc.SolverError, match="CLARABEL failed"):
         certify(build_lft(0.9, 0.1, 0.15), 1.0, 1.0, method="lp")
+
+
+# Bug 25 (code review, max_beta_linf_structured(method="lp")): an INFEASIBLE status from the
+# solver returned beta_sup = 0 ("not certified"), although the LP is always feasible (beta = 0,
+# d = 0) and the Perron closed form had found a positive beta. Fix: any status but optimal is a
+# SolverError; so is a negative or NaN optimum.
+@pytest.mark.parametrize("status, value", [(cp.INFEASIBLE, None), (cp.OPTIMAL, -1.0)])
+def test_bug25_structured_lp_failure_is_our_error(monkeypatch, status, value):
+    from robust_oco_cert.l2cert import max_beta_linf_structured
+
+    def broken(self, *args, **kwargs):
+        self._status = status
+        if value is not None:
+            for v in self.variables():
+                v.save_value(np.full(v.shape, value))
+
+    monkeypatch.setattr(cp.Problem, "solve", broken)
+    monkeypatch.setattr(cp.Problem, "status", property(lambda self: self._status))
+    N = np.array([[0.1, 1.0], [1.0, 0.0]])
+    with pytest.raises(roc.SolverError, match="use method='perron'"):
+        max_beta_linf_structured(N, [[0], [1]], [[0], [1]], [1.0], method="lp")
+
+
+# Bug 26 (code review, l_inf structured LP): the solver name went through getattr(cvxpy, name):
+# an unknown name raised a bare AttributeError, and max_beta_linf_blocks had no solver= at all.
+def test_bug26_structured_lp_solver_name_is_checked_and_passed_on():
+    from robust_oco_cert.l2cert import max_beta_linf_blocks, max_beta_linf_structured
+
+    N = np.array([[0.1, 1.0], [1.0, 0.0]])
+    with pytest.raises(roc.InputError, match="not installed"):
+        max_beta_linf_structured(N, [[0], [1]], [[0], [1]], [1.0], method="lp", solver="NOPE")
+    with pytest.raises(roc.InputError, match="solver must be"):
+        max_beta_linf_structured(N, [[0], [1]], [[0], [1]], [1.0], solver=3)
+    lft = build_lft(0.9, 0.1, 0.15)
+    r = max_beta_linf_blocks(lft, 7.33, method="lp", solver="clarabel")
+    assert r.status == "certified" and r.verify()
+    assert r.beta == pytest.approx(max_beta_linf_blocks(lft, 7.33).beta, rel=1e-8)
+
+
+# Bug 27 (code review, l_inf certify/max_beta/certify_margin): solver= was silently ignored
+# unless method="lp" (a user asking for solver="SCS" with the default method got the closed
+# form and no word about it). Fix: InputError naming both arguments.
+@pytest.mark.parametrize("method", ["perron", "bisection"])
+def test_bug27_solver_without_lp_is_refused(method):
+    lft = build_lft(0.9, 0.1, 0.15)
+    with pytest.raises(roc.InputError, match="applies to method='lp' only"):
+        max_beta(lft, 1.0, method=method, solver="SCS")
+    with pytest.raises(roc.InputError, match="applies to method='lp' only"):
+        certify(lft, 1.0, 1.0, method=method, solver="CLARABEL")
+    with pytest.raises(roc.InputError, match="applies to method='lp' only"):
+        roc.certify_margin(0.9, 0.1, 0.15, delta=1.0, method=method, solver="SCS")
+    assert max_beta(lft, 1.0, method="lp", solver="SCS").status == "certified"
