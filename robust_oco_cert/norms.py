@@ -37,12 +37,13 @@ References
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from ._validation import check_nonnegative, check_options, check_positive
 from .exceptions import HorizonError, InputError, NumericalError
@@ -360,8 +361,18 @@ def linf_induced_norm(
     atol = check_nonnegative(atol, "atol")
     # thousands of small products: multithreaded BLAS only adds synchronisation (5-15x slower
     # on 2 shared cores), so the whole computation runs single-threaded
-    with threadpool_limits(limits=1, user_api="blas"):
+    with _blas_controller().limit(limits=1, user_api="blas"):
         return _linf_bounds(G, rtol, max_horizon, tail, atol)
+
+
+@functools.lru_cache(maxsize=1)
+def _blas_controller() -> ThreadpoolController:
+    """Find the BLAS libraries loaded so far (numpy's and scipy's: this package loads both).
+
+    Scanning the loaded libraries costs ~0.1-1 ms, more than a small norm computation, so it
+    is done once; limiting threads with the cached controller costs ~10 us.
+    """
+    return ThreadpoolController()
 
 
 def _linf_bounds(G: Any, rtol: float, max_horizon: int, tail: str, atol: float) -> NormBound:
