@@ -112,17 +112,21 @@ def _numeric(value: Any, key: str, name: str) -> np.ndarray:
     return arr.astype(float)
 
 
-def _cmd_certify(args: argparse.Namespace) -> int:
-    from .certify import certify_margin
+def _load_plant(args: argparse.Namespace) -> tuple[dict[str, Any], str]:
+    """Keyword arguments ``A, B, K, delta | Delta`` of ``--example``/``--system``, and a title."""
     from .examples import lai_seiler
 
     if args.example:
         ex = lai_seiler(args.realization)
         kwargs: dict[str, Any] = {"A": ex.A, "B": ex.B, "K": ex.K, "Delta": ex.Delta}
-        title = f"Lai & Seiler Section V example, realization {args.realization!r}"
-    else:
-        kwargs = load_system_file(args.system)
-        title = f"system file {args.system}"
+        return kwargs, f"Lai & Seiler Section V example, realization {args.realization!r}"
+    return load_system_file(args.system), f"system file {args.system}"
+
+
+def _cmd_certify(args: argparse.Namespace) -> int:
+    from .certify import certify_margin
+
+    kwargs, title = _load_plant(args)
     if args.delta is not None:
         kwargs["delta"] = args.delta
     if args.method:
@@ -178,18 +182,11 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 
 def _verify_target(args: argparse.Namespace) -> tuple[Any, str, float | None]:
     """Build the plant of ``verify --example/--system``: its interconnection, title, delta."""
-    from .examples import lai_seiler
     from .lft import build_lft
 
     if not (args.example or args.system):
         return None, "", None
-    if args.example:
-        ex = lai_seiler(args.realization)
-        kw: dict[str, Any] = {"A": ex.A, "B": ex.B, "K": ex.K, "Delta": ex.Delta}
-        title = f"the Lai & Seiler example, realization {args.realization!r}"
-    else:
-        kw = load_system_file(args.system)
-        title = f"system file {args.system}"
+    kw, title = _load_plant(args)
     lft = build_lft(kw["A"], kw["B"], kw["K"])
     if "delta" in kw:
         needed: float | None = float(kw["delta"])

@@ -119,7 +119,7 @@ def test_out_then_verify(capsys, tmp_path):
     assert out.startswith("verified (for the P11 it stores): Certificate(certified")
     code, out, _ = _run(capsys, "verify", str(cert), "--example", "lai-seiler")
     assert code == 0
-    assert out.startswith("verified for the Lai & Seiler example, realization 'output'")
+    assert out.startswith("verified for Lai & Seiler Section V example, realization 'output'")
     code, out, _ = _run(capsys, "verify", str(cert), "--example", "lai-seiler",
                         "--realization", "scaled")
     assert code == 1 and "recomputed from your P11" in out
