@@ -59,6 +59,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import threading
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -301,6 +302,10 @@ def _structure(lft: Any, delta: Any, blocks: Any, weight: Any, name: str) -> _St
 # ============================================================================================
 
 
+#: Guards the shared problems of :func:`_lmi_problem` (parameter, solve, solution).
+_LMI_LOCK = threading.Lock()
+
+
 @functools.lru_cache(maxsize=64)
 def _lmi_problem(key: tuple[Any, ...]) -> tuple[Any, Any, Any, Any, Any]:
     """Cvxpy problem for one ``(A, B, C, D, row_of, col_of)``; DPP in the squared scales."""
@@ -392,40 +397,50 @@ def _solve_lmi(st: _Structure, scales: np.ndarray, solver: str, counter: list[in
         return _Attempt(True, math.inf, np.zeros((0, 0)), np.full(st.k, np.nan), None, P,
                         row_of, col_of, scales)
     prob, X, mu, t, s2 = _lmi_problem(_key(P, row_of, col_of, active.size))
-    s2.value = s * s
     counter[0] += 1
     opts = CLARABEL_OPTIONS if solver == "CLARABEL" else {"eps": 1e-9, "max_iters": 50_000}
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            prob.solve(solver=getattr(cp, solver), **opts)
-    except cp.error.SolverError as exc:
-        # a crash is not "no D-scales exist": hiding it as infeasible gave "not certified" with a
-        # false reason, and sent scaled_norm_l2's bracketing loop to gamma = inf
-        raise SolverError(
-            f"cvxpy SDP solver {solver} failed on the scaled small-gain LMI: {exc}; try another "
-            f"solver= (one of {SDP_SOLVERS})"
-        ) from exc
-    if prob.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+    # the cached problem is shared: setting its parameter, solving and reading the solution
+    # happen under one lock, so concurrent threads cannot mix their scales and solutions
+    with _LMI_LOCK:
+        s2.value = s * s
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                prob.solve(solver=getattr(cp, solver), **opts)
+        except cp.error.SolverError as exc:
+            # a crash is not "no D-scales exist": hiding it as infeasible gave "not certified"
+            # with a false reason, and sent scaled_norm_l2's bracketing loop to gamma = inf
+            raise SolverError(
+                f"cvxpy SDP solver {solver} failed on the scaled small-gain LMI: {exc}; try "
+                f"another solver= (one of {SDP_SOLVERS})"
+            ) from exc
+        status = prob.status
+        tv = math.nan if t.value is None else float(t.value)
+        Xv = None if X.value is None else np.array(X.value, dtype=float)
+        muv = None if mu.value is None else np.array(mu.value, dtype=float)
+    if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
         # the solver's claim that this LMI has no solution: only ever used to lower beta (or
         # gamma) and reported as uncertified; at beta = 0 _reason_l2 checks it independently
         return fail
-    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+    if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
         raise SolverError(
-            f"cvxpy SDP solver {solver} returned status {prob.status!r} on the scaled small-gain "
+            f"cvxpy SDP solver {solver} returned status {status!r} on the scaled small-gain "
             f"LMI; try another solver= (one of {SDP_SOLVERS})"
         )
-    tv = math.nan if t.value is None else float(t.value)
     if math.isnan(tv):
         raise SolverError(
-            f"cvxpy SDP solver {solver} reported status {prob.status!r} but no value for the "
+            f"cvxpy SDP solver {solver} reported status {status!r} but no value for the "
             f"LMI margin t; try another solver= (one of {SDP_SOLVERS})"
         )
     if not tv > 0.0:
         return _Attempt(False, tv, None, None, None, P, row_of, col_of, scales)
-    Xv = np.asarray(X.value, dtype=float)
+    if Xv is None or muv is None:
+        raise SolverError(
+            f"cvxpy SDP solver {solver} reported status {status!r} but no multipliers; try "
+            f"another solver= (one of {SDP_SOLVERS})"
+        )
     Xv = 0.5 * (Xv + Xv.T)
-    muv = np.maximum(np.asarray(mu.value, dtype=float), 0.0)
+    muv = np.maximum(muv, 0.0)
     Wo, Wi = _weights(s, muv, row_of, col_of)
     chk = kyp_lmi_check(P.A, P.B, P.C, P.D, Xv, Wo, Wi)
     mu_full = np.full(st.k, np.nan)

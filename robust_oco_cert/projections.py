@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 import warnings
 from typing import TYPE_CHECKING, Any
 
@@ -210,6 +211,10 @@ def _project_radial(V: np.ndarray, beta: float) -> np.ndarray:
 _CVXPY_FEAS_RTOL = 1e-6
 
 
+#: Guards the shared problems of :func:`_cvxpy_problem` between threads.
+_CVXPY_LOCK = threading.Lock()
+
+
 @functools.lru_cache(maxsize=32)
 def _cvxpy_problem(
     rows: int, cols: int
@@ -217,7 +222,8 @@ def _cvxpy_problem(
     """Build (once per shape) the parameterised problem ``min ‖X − V‖_F² s.t. ‖X‖_∞ ≤ β``.
 
     ``V`` and ``β`` are cvxpy Parameters, so a re-solve for new data reuses the canonicalisation
-    (the problem is DPP). Cached per shape; not safe to share between threads.
+    (the problem is DPP). Cached per shape and shared: :func:`_project_cvxpy` uses it under
+    ``_CVXPY_LOCK``.
     """
     import cvxpy as cp
 
@@ -236,23 +242,25 @@ def _project_cvxpy(V: np.ndarray, beta: float) -> np.ndarray:
     if scale == 0.0:  # the origin is in the ball; scaling would divide by zero
         return V.copy()
     problem, V_par, beta_par, X = _cvxpy_problem(*V.shape)
-    V_par.value = V / scale  # solve the scaled problem: the tolerances become relative
-    beta_par.value = beta / scale
-    try:
-        with warnings.catch_warnings():  # an inaccurate solve raises SolverError below instead
-            warnings.simplefilter("ignore", UserWarning)
-            problem.solve(solver=cp.CLARABEL, **CVXPY_SOLVER_OPTIONS)
-    except cp.error.SolverError as exc:
+    with _CVXPY_LOCK:  # the cached problem is shared: parameters, solve and solution together
+        V_par.value = V / scale  # solve the scaled problem: the tolerances become relative
+        beta_par.value = beta / scale
+        try:
+            with warnings.catch_warnings():  # an inaccurate solve raises SolverError below
+                warnings.simplefilter("ignore", UserWarning)
+                problem.solve(solver=cp.CLARABEL, **CVXPY_SOLVER_OPTIONS)
+        except cp.error.SolverError as exc:
+            raise SolverError(
+                f"Clarabel failed on the projection of a {V.shape} gain onto the β = {beta:g} "
+                f"ball ({exc}); use method='exact', which needs no solver"
+            ) from exc
+        status = problem.status
+        out = None if X.value is None else np.array(X.value, dtype=float) * scale
+    if status != cp.OPTIMAL or out is None:
         raise SolverError(
-            f"Clarabel failed on the projection of a {V.shape} gain onto the β = {beta:g} ball "
-            f"({exc}); use method='exact', which needs no solver"
-        ) from exc
-    if problem.status != cp.OPTIMAL or X.value is None:
-        raise SolverError(
-            f"Clarabel returned status {problem.status!r} on the projection of a {V.shape} gain "
+            f"Clarabel returned status {status!r} on the projection of a {V.shape} gain "
             f"onto the β = {beta:g} ball; use method='exact', which needs no solver"
         )
-    out = np.asarray(X.value, dtype=float) * scale
     # the solver's claim is checked: a non-finite or clearly infeasible point is refused (the
     # OCO controller relies on ‖M_t‖ ≤ β, which is what a β certificate covers)
     if not np.all(np.isfinite(out)) or induced_inf_norm(out) > beta * (1 + _CVXPY_FEAS_RTOL):

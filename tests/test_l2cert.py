@@ -538,3 +538,16 @@ def test_known_delta_l2_is_small_gain_on_T(paper):
     assert kd.to_dict()["norm"] == "l2"
     with pytest.raises(UnstableSystemError, match="does not stabilise the true plant"):
         known_delta_beta_l2(lai_seiler("unit").lft(), lai_seiler("unit").Delta)
+
+
+def test_l2_certificates_are_thread_safe():
+    # the KYP problem is cached per structure and shared between calls: threads solving it
+    # with different scales must get the serial answers (regression, code review)
+    from concurrent.futures import ThreadPoolExecutor
+
+    lft = build_lft(0.9, 0.1, 0.15)
+    deltas = [0.5, 1.0, 2.0, 3.0, 4.0, 5.0]
+    serial = [max_beta_l2(lft, d).beta for d in deltas]
+    with ThreadPoolExecutor(3) as ex:
+        threaded = list(ex.map(lambda d: max_beta_l2(lft, d).beta, deltas))
+    assert threaded == pytest.approx(serial, rel=1e-6)

@@ -348,3 +348,17 @@ def test_spectral_projection_bad_input():
         projections.project_spectral_ball([[1.0]], -1.0)
     with pytest.raises(DimensionError, match="M must be the stacked FIR gain"):
         projections.project_spectral_ball([1.0, 2.0], 1.0)
+
+
+def test_cvxpy_projection_is_thread_safe():
+    # the parameterised problem is cached per shape and shared: concurrent threads must not
+    # mix their data (regression, code review: the cache was documented as not thread-safe)
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(5)
+    Vs = [rng.standard_normal((3, 8)) * 4 for _ in range(16)]
+    serial = [project_linf_ball(V, 1.0, method="exact") for V in Vs]
+    with ThreadPoolExecutor(4) as ex:
+        threaded = list(ex.map(lambda V: project_linf_ball(V, 1.0, method="cvxpy"), Vs))
+    for a, b in zip(serial, threaded, strict=True):
+        np.testing.assert_allclose(b, a, atol=1e-6)
