@@ -352,6 +352,31 @@ def as_baseline(K: Any, *, nx: int, nu: int) -> Baseline:
     return K if isinstance(K, Baseline) else Baseline(S)
 
 
+def baseline_loop(A: np.ndarray, B: np.ndarray, base: Baseline) -> np.ndarray:
+    """State matrix of the plant ``(A, B)`` in closed loop with the baseline, checked Schur.
+
+    With ``K(z) = (AK, BK, CK, DK)`` and ``u = -(CK x_K + DK x)``, the loop on ``[x; x_K]`` is
+    ``[[A - B DK, -B CK], [BK, AK]]`` (``A - B K`` for a static gain). Used by
+    :func:`build_lft` and by :class:`~robust_oco_cert.oco.OCOController`.
+
+    Raises
+    ------
+    NotStabilizingError
+        If the loop has an eigenvalue of modulus ``>= 1 - STABILITY_MARGIN`` (named in the
+        message).
+    """
+    S = base.system
+    A_loop = np.block([[A - B @ S.D, -B @ S.C], [S.B, S.A]])
+    lam = _dominant_eigenvalue(A_loop)
+    if lam is not None:
+        what = "A - B K" if base.is_static else "the closed loop of the plant (A, B) and K(z)"
+        raise NotStabilizingError(
+            f"K does not stabilise the nominal plant: eigenvalue {_fmt_eig(lam)} of {what} has "
+            f"modulus {abs(lam):.12g} >= 1 - {STABILITY_MARGIN:g}"
+        )
+    return A_loop
+
+
 # --------------------------------------------------------------------------------------------
 # The interconnection P
 # --------------------------------------------------------------------------------------------
@@ -592,14 +617,7 @@ def build_lft(A: Any, B: Any, K: Any, *, estimator: Estimator | None = None) -> 
     ne, nk = E.nstates, S.nstates
 
     # Plant + baseline loop first: its eigenvalues are those of P apart from eig(Ae).
-    A_loop = np.block([[A_ - B_ @ DK, -B_ @ CK], [BK, AK]])
-    lam = _dominant_eigenvalue(A_loop)
-    if lam is not None:
-        what = "A - B K" if base.is_static else "the closed loop of the plant (A, B) and K(z)"
-        raise NotStabilizingError(
-            f"K does not stabilise the nominal plant: eigenvalue {_fmt_eig(lam)} of {what} has "
-            f"modulus {abs(lam):.12g} >= 1 - {STABILITY_MARGIN:g}"
-        )
+    baseline_loop(A_, B_, base)
 
     Z = np.zeros
     Ap = np.block([

@@ -4,6 +4,11 @@ The controller of eq. (oco-control) applies
 
     u_t = -K x_t + Σ_{i=0}^{H-1} M_t^[i] ŵ_{t-i},        M_t = [M_t^[0] … M_t^[H-1]] ∈ R^{nu × nx·H}
 
+or, with an LTI baseline ``K(z) = (A_K, B_K, C_K, D_K)`` acting on ``x`` (SPEC section 1; the
+paper notes its results extend to it), ``u_t = −y_K,t + Σ_i M_t^[i] ŵ_{t−i}`` with
+``x_K,t+1 = A_K x_K,t + B_K x_t``, ``y_K,t = C_K x_K,t + D_K x_t``, ``x_K,0 = 0``. A static gain
+is the case without controller states (``D_K = K``) and runs exactly the static-gain code.
+
 where ``ŵ`` is the output of the estimator ``E(z)`` of eq. (estimator) — by default the one-step
 reconstruction ``ŵ_t = x_t − A x_{t−1} − B u_{t−1}`` of eq. (what), with ``u_{t−1}`` the input
 *actually applied* at the previous step (SPEC section 1). After applying ``u_t`` the gains take one
@@ -35,18 +40,37 @@ they differ *only* in the constant part of ``x̃_t``, by
 ``Σ_{j=1}^{H} (A − BK)^{j−1} (ŵ_{t−j} − ŵ_{t−j+1})``, and hence coincide whenever ``ŵ`` is
 constant over the window ``t−H … t``.
 
-Gradient (exact, no autodiff, no finite differences). Write ``A_K = A − BK`` and
-``G_j = A_K^{j−1} B``. Unrolling the recursion,
+Gradient (exact, no autodiff, no finite differences). Write ``A_cl = A − BK`` and
+``G_j = A_cl^{j−1} B``. Unrolling the recursion,
 
-    x̃_t = Σ_{j=1}^{H} G_j M W_{t−j} + Σ_{j=1}^{H} A_K^{j−1} e_{t−j+1},     ũ_t = −K x̃_t + M W_t,
+    x̃_t = Σ_{j=1}^{H} G_j M W_{t−j} + Σ_{j=1}^{H} A_cl^{j−1} e_{t−j+1},    ũ_t = −K x̃_t + M W_t,
 
 both affine in ``M``, so with ``r = Q x̃_t − Kᵀ R ũ_t``
 
     ∇g(M) = 2 [ R ũ_t W_tᵀ + Σ_{j=1}^{H} G_jᵀ r W_{t−j}ᵀ ].
 
-The matrices ``G_j`` and ``A_K^{j−1}`` are built once per controller; each step costs
+The matrices ``G_j`` and ``A_cl^{j−1}`` are built once per controller; each step costs
 ``O(H² nx (nx + nu))``. :meth:`OCOController.ideal_cost` evaluates ``g`` by the literal recursion
 (eqs. ideal-ic, xideal, uideal) and is what the tests compare the gradient against.
+
+LTI baseline ``K(z)``. The ideal rollout then carries the controller state too: ``ξ = [x̃; x̃_K]``
+starts at ``0`` at ``t − H``, ``x̃_K,τ = A_K x̃_K,τ−1 + B_K x̃_τ−1`` and
+``ũ_τ = −(C_K x̃_K,τ + D_K x̃_τ) + M W_τ`` (``Q`` still weighs the plant state only). With the
+augmented closed-loop matrix and output map
+
+    Φ = [[A − B D_K, −B C_K], [B_K, A_K]],      C_y = [D_K, C_K]      (y_K = C_y ξ),
+
+``ξ_τ = Φ ξ_{τ−1} + [B; 0] M W_{τ−1} + [I; 0] e_τ``, hence with ``G_j = [I 0] Φ^{j−1} [B; 0]``,
+``F_j = [I 0] Φ^{j−1} [I; 0]``, ``Gu_j = C_y Φ^{j−1} [B; 0]`` and ``Fu_j = C_y Φ^{j−1} [I; 0]``
+
+    x̃_t = Σ_j (G_j M W_{t−j} + F_j e_{t−j+1}),
+    ũ_t = M W_t − Σ_j (Gu_j M W_{t−j} + Fu_j e_{t−j+1}),
+
+    ∇g(M) = 2 [ R ũ_t W_tᵀ + Σ_{j=1}^{H} (G_jᵀ Q x̃_t − Gu_jᵀ R ũ_t) W_{t−j}ᵀ ],
+
+which for a static gain (``Φ = A − BK``, ``C_y = K``, ``Gu_j = K G_j``) is the formula above.
+``Φ`` is the loop that :func:`~robust_oco_cert.lft.build_lft` checks for stability; the same
+check (and :class:`NotStabilizingError`) is used here.
 """
 
 from __future__ import annotations
@@ -58,9 +82,9 @@ import numpy as np
 
 from ._validation import as_matrix, check_nonnegative, check_options, check_positive
 from .exceptions import DimensionError, InputError, NotStabilizingError, NumericalError
-from .lft import Estimator
+from .lft import Baseline, Estimator, as_baseline, baseline_loop
 from .projections import PROJECTION_METHODS, induced_inf_norm, project_linf_ball
-from .systems import STABILITY_MARGIN
+from .systems import STABILITY_MARGIN, DiscreteSystem
 
 __all__ = ["IDEAL_INDICES", "OCOController"]
 
@@ -106,6 +130,39 @@ def _check_horizon(H: Any) -> int:
     return int(H)
 
 
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    out = np.array(arr, dtype=float, copy=True)
+    out.setflags(write=False)
+    return out
+
+
+def _is_system(K: Any) -> bool:
+    mod = type(K).__module__
+    return isinstance(K, Baseline | DiscreteSystem) or mod.startswith(("control", "scipy.signal"))
+
+
+def _resolve_baseline(K: Any, nx: int, nu: int) -> tuple[np.ndarray | None, Baseline | None]:
+    """Return ``(K, None)`` for a static gain, ``(None, baseline)`` for an LTI ``K(z)``.
+
+    Matrices, lists and scalars are static gains (read exactly as before ``K(z)`` was
+    supported). A :class:`Baseline`, a system, or a tuple ``(A, B, C, D)`` / ``(num, den)`` is
+    read by :func:`~robust_oco_cert.lft.as_baseline`; a tuple that already has the shape
+    ``(nu, nx)`` of a gain matrix stays a gain. A system without states is a static gain: its
+    feedthrough is used, so the controller is the same object as for the matrix.
+    """
+    if not _is_system(K):
+        if not (isinstance(K, tuple) and len(K) in (2, 4)):
+            return as_matrix(K, "K", shape=(nu, nx)), None
+        try:
+            return as_matrix(K, "K", shape=(nu, nx)), None
+        except (InputError, DimensionError):
+            pass
+    base = as_baseline(K, nx=nx, nu=nu)
+    if base.is_static:
+        return np.array(base.system.D, dtype=float, copy=True), None
+    return None, base
+
+
 class OCOController:
     """Disturbance-action OCO controller, eq. (oco-control), learning by OPGD on the ideal cost.
 
@@ -118,9 +175,16 @@ class OCOController:
     A, B : array_like
         Nominal plant ``x_{t+1} = A x_t + B v_t`` (eq. nominal-plant), shapes ``(nx, nx)`` and
         ``(nx, nu)``; scalars are accepted for ``nx = nu = 1``.
-    K : array_like
-        Static baseline gain, ``u_base = -K x`` (eq. baseline), shape ``(nu, nx)``. ``A − BK``
-        must be Schur stable.
+    K : array_like or system
+        Baseline controller. A static gain, ``u_base = -K x`` (eq. baseline), shape
+        ``(nu, nx)`` (``A − BK`` must be Schur stable); or an LTI ``K(z)`` acting on ``x`` in any
+        form :func:`~robust_oco_cert.lft.as_baseline` accepts (a
+        :class:`~robust_oco_cert.systems.DiscreteSystem`, a
+        :class:`~robust_oco_cert.lft.Baseline`, a tuple ``(A_K, B_K, C_K, D_K)``, a python-control
+        or scipy discrete system), giving ``u_base = −y_K = −(C_K x_K + D_K x)``; the closed loop
+        of plant and ``K(z)`` must be Schur stable. Matrices, lists and scalars are always gains;
+        a tuple with the shape ``(nu, nx)`` of a gain is a gain; a system without states is its
+        feedthrough gain.
     H : int
         Learning horizon (FIR length), ``H ≥ 1``.
     eta : float
@@ -156,7 +220,8 @@ class OCOController:
     DimensionError
         For inconsistent shapes (the message names the argument, expected and found shape).
     NotStabilizingError
-        If ``A − BK`` has an eigenvalue of modulus ``≥ 1 − 1e-12`` (named in the message).
+        If ``A − BK`` (for ``K(z)``: the closed loop ``Φ`` of plant and controller, module
+        docstring) has an eigenvalue of modulus ``≥ 1 − 1e-12`` (named in the message).
     UnstableSystemError
         If the estimator's ``Ae`` is not Schur stable.
 
@@ -171,6 +236,18 @@ class OCOController:
 
     >>> round(float(c.ideal_gradient([[0.0]], [[1.0], [1.0]])[0, 0]), 10)
     0.17045
+
+    An LTI baseline ``K(z) = 0.075 / (z − 0.5)`` (DC gain 0.15) as a state-space system; with
+    ``H = 1`` and ``x̃_K = 0`` at ``t − 1`` the controller state is still zero at ``t``, so here
+    ``ũ_t = −D_K x̃_t = 0``:
+
+    >>> from robust_oco_cert import DiscreteSystem
+    >>> cz = OCOController(0.9, 0.1, DiscreteSystem([[0.5]], [[0.5]], [[0.15]], [[0.0]]),
+    ...                    H=1, eta=5e-4, Q=1.0, R=0.1)
+    >>> cz.is_static, cz.nk
+    (False, 1)
+    >>> round(float(cz.ideal_gradient([[0.0]], [[1.0], [1.0]])[0, 0]), 10)   # 2 (0 + 0.1 * 1)
+    0.2
     """
 
     def __init__(
@@ -199,7 +276,7 @@ class OCOController:
         if nu == 0:
             raise DimensionError("B must have at least one column (input); found shape "
                                  f"{B_.shape}")
-        K_ = as_matrix(K, "K", shape=(nu, nx))
+        K_, base = _resolve_baseline(K, nx, nu)
         self._H = _check_horizon(H)
         self._eta = check_positive(eta, "eta")
         self._Q = _check_weight(Q, "Q", nx, definite=False)
@@ -223,24 +300,50 @@ class OCOController:
             )
         est.check_dimensions(nx, nu)
         self._estimator = est
-        Acl = A_ - B_ @ K_
-        eig = np.linalg.eigvals(Acl)
-        k = int(np.argmax(np.abs(eig)))
-        if abs(eig[k]) >= 1.0 - STABILITY_MARGIN:
-            raise NotStabilizingError(
-                f"K does not stabilise the nominal plant: A - B K has the eigenvalue {eig[k]:.6g} "
-                f"of modulus {abs(eig[k]):.12g} >= 1 - {STABILITY_MARGIN:g}"
-            )
-        for arr in (A_, B_, K_):
+        if base is None:
+            Acl = A_ - B_ @ K_
+            eig = np.linalg.eigvals(Acl)
+            k = int(np.argmax(np.abs(eig)))
+            if abs(eig[k]) >= 1.0 - STABILITY_MARGIN:
+                raise NotStabilizingError(
+                    f"K does not stabilise the nominal plant: A - B K has the eigenvalue "
+                    f"{eig[k]:.6g} of modulus {abs(eig[k]):.12g} >= 1 - {STABILITY_MARGIN:g}"
+                )
+        else:
+            Acl = baseline_loop(A_, B_, base)  # [[A - B DK, -B CK], [BK, AK]], checked Schur
+        for arr in (A_, B_) if K_ is None else (A_, B_, K_):
             arr.setflags(write=False)
         self._A, self._B, self._K = A_, B_, K_
+        self._base = base
         self._nx, self._nu = nx, nu
-        # G_j = A_K^{j-1} B and A_K^{j-1}, j = 1..H (module docstring).
-        powers = [np.eye(nx)]
-        for _ in range(1, self._H):
-            powers.append(Acl @ powers[-1])
-        self._Apow = np.stack(powers)  # (H, nx, nx)
-        self._G = self._Apow @ B_  # (H, nx, nu)
+        self._nk = 0 if base is None else base.nstates
+        if base is None:
+            # G_j = A_K^{j-1} B and A_K^{j-1}, j = 1..H (module docstring).
+            powers = [np.eye(nx)]
+            for _ in range(1, self._H):
+                powers.append(Acl @ powers[-1])
+            self._Apow = np.stack(powers)  # (H, nx, nx)
+            self._G = self._Apow @ B_  # (H, nx, nu)
+            self._Gu = self._Fu = None
+            self._Kz = None
+        else:
+            # Powers Φ^{j-1} of the augmented loop on ξ = [x; x_K] (module docstring), applied
+            # to the plant-state injection [I; 0]: columns [Φ^{j-1} [B; 0], Φ^{j-1} [I; 0]].
+            S = base.system
+            n = nx + self._nk
+            inj = np.zeros((n, nu + nx))
+            inj[:nx, :nu], inj[:nx, nu:] = B_, np.eye(nx)
+            cols = [inj]
+            for _ in range(1, self._H):
+                cols.append(Acl @ cols[-1])
+            P = np.stack(cols)  # (H, n, nu + nx)
+            Cy = np.hstack([S.D, S.C])  # y_K = Cy ξ
+            Y = Cy @ P  # (H, nu, nu + nx)
+            self._G, self._Apow = P[:, :nx, :nu].copy(), P[:, :nx, nu:].copy()
+            self._Gu, self._Fu = Y[:, :, :nu].copy(), Y[:, :, nu:].copy()
+            for arr in (self._Gu, self._Fu):
+                arr.setflags(write=False)
+            self._Kz = tuple(_frozen(m) for m in (S.A, S.B, S.C, S.D))
         for arr in (self._Q, self._R, self._Apow, self._G):
             arr.setflags(write=False)
         shape = (nu, nx * self._H)
@@ -252,8 +355,9 @@ class OCOController:
         self._M0.setflags(write=False)
         M0_.setflags(write=False)
         self._kwargs: dict[str, Any] = {
-            "A": A_, "B": B_, "K": K_, "H": self._H, "eta": self._eta, "Q": self._Q,
-            "R": self._R, "beta": self._beta, "projection": self._projection,
+            "A": A_, "B": B_, "K": K_ if base is None else base, "H": self._H,
+            "eta": self._eta, "Q": self._Q, "R": self._R, "beta": self._beta,
+            "projection": self._projection,
             "estimator": est, "ideal_index": self._ideal_index, "M0": M0_,
             "learn": self._learn,
         }
@@ -274,8 +378,38 @@ class OCOController:
 
     @property
     def K(self) -> np.ndarray:
-        """Static baseline gain ``K`` (read-only)."""
+        """Static baseline gain ``K`` (read-only).
+
+        Raises :class:`InputError` when the baseline is an LTI ``K(z)`` (see :attr:`baseline`).
+        """
+        if self._K is None:
+            raise InputError(
+                "the baseline is an LTI K(z) with "
+                f"{self._nk} state(s), not a static gain; use OCOController.baseline"
+            )
         return self._K
+
+    @property
+    def baseline(self) -> Baseline:
+        """The baseline controller as a :class:`~robust_oco_cert.lft.Baseline` (``u = −y_K``).
+
+        For a static gain, a system without states and feedthrough ``K``.
+        """
+        if self._base is None:
+            n = self._nx
+            return Baseline(DiscreteSystem(np.zeros((0, 0)), np.zeros((0, n)),
+                                           np.zeros((self._nu, 0)), self._K))
+        return self._base
+
+    @property
+    def is_static(self) -> bool:
+        """Whether the baseline is a static gain (no controller states)."""
+        return self._base is None
+
+    @property
+    def nk(self) -> int:
+        """Number of baseline-controller states (0 for a static gain)."""
+        return self._nk
 
     @property
     def Q(self) -> np.ndarray:
@@ -344,13 +478,39 @@ class OCOController:
 
     @property
     def gain_matrices(self) -> np.ndarray:
-        """``G_j = (A − BK)^{j−1} B`` for ``j = 1..H``, shape ``(H, nx, nu)`` (read-only)."""
+        """``G_j = (A − BK)^{j−1} B`` for ``j = 1..H``, shape ``(H, nx, nu)`` (read-only).
+
+        For an LTI ``K(z)``: ``G_j = [I 0] Φ^{j−1} [B; 0]`` (module docstring).
+        """
         return self._G
 
     @property
     def closed_loop_powers(self) -> np.ndarray:
-        """``(A − BK)^{j−1}`` for ``j = 1..H``, shape ``(H, nx, nx)`` (read-only)."""
+        """``(A − BK)^{j−1}`` for ``j = 1..H``, shape ``(H, nx, nx)`` (read-only).
+
+        For an LTI ``K(z)``: the plant-state block ``F_j = [I 0] Φ^{j−1} [I; 0]``.
+        """
         return self._Apow
+
+    @property
+    def baseline_gain_matrices(self) -> np.ndarray:
+        """``Gu_j = C_y Φ^{j−1} [B; 0]``, shape ``(H, nu, nu)`` (read-only; module docstring).
+
+        ``K G_j`` for a static gain.
+        """
+        if self._Gu is None:
+            return _frozen(self._K @ self._G)
+        return self._Gu
+
+    @property
+    def baseline_disturbance_matrices(self) -> np.ndarray:
+        """``Fu_j = C_y Φ^{j−1} [I; 0]``, shape ``(H, nu, nx)`` (read-only; module docstring).
+
+        ``K (A − BK)^{j−1}`` for a static gain.
+        """
+        if self._Fu is None:
+            return _frozen(self._K @ self._Apow)
+        return self._Fu
 
     @property
     def uses_one_step_estimator(self) -> bool:
@@ -375,7 +535,8 @@ class OCOController:
     def to_dict(self) -> dict[str, Any]:
         """Return the parameters as JSON-ready values (``beta = inf`` as the string ``"inf"``)."""
         return {
-            "A": self._A.tolist(), "B": self._B.tolist(), "K": self._K.tolist(),
+            "A": self._A.tolist(), "B": self._B.tolist(),
+            "K": self._K.tolist() if self._base is None else self._base.to_dict(),
             "H": self._H, "eta": self._eta, "Q": self._Q.tolist(), "R": self._R.tolist(),
             "beta": "inf" if math.isinf(self._beta) else self._beta,
             "projection": self._projection, "ideal_index": self._ideal_index,
@@ -428,11 +589,17 @@ class OCOController:
         x = np.zeros((H + 1, self._nx))
         u = np.zeros((H + 1, self._nu))
         u[0] = M_ @ window(H)
+        xk = np.zeros(self._nk)  # controller state x̃_K (none for a static gain)
         for k in range(1, H + 1):
             s = H - k  # τ = t - s
             e = w[last - s] if self._ideal_index == "consistent" else w[last - s - 1]
             x[k] = self._A @ x[k - 1] + self._B @ u[k - 1] + e
-            u[k] = -self._K @ x[k] + M_ @ window(s)
+            if self._Kz is None:
+                u[k] = -self._K @ x[k] + M_ @ window(s)
+            else:
+                AK, BK, CK, DK = self._Kz
+                xk = AK @ xk + BK @ x[k - 1]
+                u[k] = -(CK @ xk + DK @ x[k]) + M_ @ window(s)
         return x, u
 
     def ideal_cost(self, M: Any, w_hat: Any) -> float:
@@ -463,10 +630,17 @@ class OCOController:
         wr = w[::-1]
         E = wr[0:self._H] if self._ideal_index == "consistent" else wr[1:self._H + 1]
         x = np.einsum("jnm,jm->n", self._G, MW[1:]) + np.einsum("jnk,jk->n", self._Apow, E)
-        u = -self._K @ x + MW[0]
-        Ru = self._R @ u
-        r = self._Q @ x - self._K.T @ Ru
-        Y = np.einsum("jnm,n->jm", self._G, r)  # (H, nu): G_j^T r
+        if self._Gu is None:
+            u = -self._K @ x + MW[0]
+            Ru = self._R @ u
+            r = self._Q @ x - self._K.T @ Ru
+            Y = np.einsum("jnm,n->jm", self._G, r)  # (H, nu): G_j^T r
+        else:  # y_K,t = Σ_j Gu_j M W_{t-j} + Fu_j e_{t-j+1}
+            y = np.einsum("jnm,jm->n", self._Gu, MW[1:]) + np.einsum("jnk,jk->n", self._Fu, E)
+            u = MW[0] - y
+            Ru = self._R @ u
+            Y = (np.einsum("jnm,n->jm", self._G, self._Q @ x)
+                 - np.einsum("jnm,n->jm", self._Gu, Ru))  # (H, nu): G_j^T Q x - Gu_j^T R u
         return 2.0 * (np.outer(Ru, L[0]) + Y.T @ L[1:])
 
     def project(self, V: Any) -> np.ndarray:
@@ -482,10 +656,11 @@ class OCOController:
     # online use
     # ---------------------------------------------------------------------------------------
     def reset(self) -> None:
-        """Reset the running state: ``t = 0``, gains ``M0``, zero estimator state and history."""
+        """Reset the running state: ``t = 0``, gains ``M0``, zero estimator/controller states."""
         self._t = 0
         self._M = self._M0.copy()
         self._xe = np.zeros(self._estimator.nstates)
+        self._xk = np.zeros(self._nk)
         self._w = np.zeros((2 * self._H, self._nx))
 
     @property
@@ -507,8 +682,9 @@ class OCOController:
         """Measure ``x_t``, return the input ``u_t`` of eq. (oco-control), then learn.
 
         In order: form ``ŵ_t`` with the estimator (whose state holds ``x_{t−1}`` and the applied
-        ``u_{t−1}``), apply ``u_t = −K x_t + Σ_i M_t^[i] ŵ_{t−i}``, advance the estimator with
-        ``(x_t, u_t)``, and (if ``learn``) set ``M_{t+1} = Π_𝓜(M_t − η ∇g(M_t))``.
+        ``u_{t−1}``), apply ``u_t = −K x_t + Σ_i M_t^[i] ŵ_{t−i}`` (for ``K(z)``: ``−y_K,t``
+        instead of ``−K x_t``), advance the estimator with ``(x_t, u_t)`` and ``K(z)`` with
+        ``x_t``, and (if ``learn``) set ``M_{t+1} = Π_𝓜(M_t − η ∇g(M_t))``.
 
         Parameters
         ----------
@@ -526,7 +702,11 @@ class OCOController:
         w = np.vstack([self._w[1:], np.zeros((1, self._nx))])
         rest = self._M @ w[::-1][:self._H].reshape(-1)  # M_t W_t with ŵ_t = 0 for now
         M0 = self._M[:, :self._nx]
-        rhs = -self._K @ x_ + rest + M0 @ c
+        if self._Kz is None:
+            rhs = -self._K @ x_ + rest + M0 @ c
+        else:
+            AK, BK, CK, DK = self._Kz
+            rhs = -(CK @ self._xk + DK @ x_) + rest + M0 @ c
         if np.any(E.De2):
             try:
                 u = np.linalg.solve(np.eye(self._nu) - M0 @ E.De2, rhs)
@@ -540,6 +720,8 @@ class OCOController:
         w[-1] = c + E.De2 @ u
         self._w = w
         self._xe = E.Ae @ self._xe + E.Be1 @ x_ + E.Be2 @ u
+        if self._Kz is not None:
+            self._xk = AK @ self._xk + BK @ x_
         if self._learn:
             self._M = self.project(self._M - self._eta * self._gradient(self._M, w))
         self._t += 1

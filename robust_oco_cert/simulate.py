@@ -4,8 +4,10 @@ Loop (Figures 1-2 of the paper, SPEC section 1), for ``t = 0, 1, …, T`` from `
 
 1. measure ``x_t``; the estimator forms ``ŵ_t`` (eq. estimator; by default eq. what, which uses
    the input ``u_{t−1}`` actually applied at the previous step);
-2. apply ``u_t = −K x_t + Σ_i M_t^[i] ŵ_{t−i}`` (eq. oco-control) and record the per-step cost
-   ``c_t = x_tᵀ Q x_t + u_tᵀ R u_t`` (eq. per-step);
+2. apply ``u_t = −K x_t + Σ_i M_t^[i] ŵ_{t−i}`` (eq. oco-control; with an LTI baseline ``K(z)``
+   the term ``−K x_t`` is ``−y_K,t = −(C_K x_K,t + D_K x_t)``, and ``x_K,t+1 = A_K x_K,t +
+   B_K x_t`` from ``x_K,0 = 0``) and record the per-step cost ``c_t = x_tᵀ Q x_t + u_tᵀ R u_t``
+   (eq. per-step);
 3. learn: ``M_{t+1} = Π_𝓜(M_t − η ∇g(M_t))`` (eq. projection);
 4. the true plant receives ``p_t = u_t + d_t``; the uncertainty adds ``q = Δ p`` and the nominal
    plant is driven by ``v_t = p_t + q_t``: ``x_{t+1} = A x_t + B v_t``.
@@ -22,18 +24,21 @@ Engines. Two implementations of the same loop are provided and tested against ea
 
 ``"scalar"``
     Plain Python floats for the paper's setting (``nx = nu = 1``, ``H = 1``, one-step estimator,
-    ``projection`` ``"exact"`` or ``"radial"``, any ``Δ``): no numpy call in the time loop.
+    ``projection`` ``"exact"`` or ``"radial"``, a static gain ``K``, any ``Δ``): no numpy call in
+    the time loop. It refuses an LTI ``K(z)`` (:class:`InputError`; use ``"batch"``).
 ``"batch"``
     numpy, vectorised over a batch of runs (one Python loop over time); the general engine
-    (MIMO, any ``H``, any estimator and projection). :func:`beta_sweep` runs all its β values and
-    plants as one batch.
+    (MIMO, any ``H``, any estimator and projection, static ``K`` or LTI ``K(z)``, whose states
+    join the plant and estimator states). :func:`beta_sweep` runs all its β values and plants as
+    one batch.
 
 ``"reference"``
     The straightforward per-step loop: :meth:`OCOController.step` on a fresh copy of the
     controller and the plant in numpy, one call per step. It is the slow anchor that the tests
     and ``benchmarks/bench_simulate.py`` compare the two fast engines against.
 
-``engine="auto"`` picks ``"scalar"`` where it applies, else ``"batch"``. The gradient is the
+``engine="auto"`` picks ``"scalar"`` where it applies, else ``"batch"`` (so always ``"batch"``
+for a ``K(z)``). The gradient is the
 closed form of :mod:`robust_oco_cert.oco` in every engine.
 """
 
@@ -517,7 +522,7 @@ class BetaSweep:
 # --------------------------------------------------------------------------------------------
 def _scalar_applies(ctrl: OCOController) -> bool:
     return (
-        ctrl.nx == 1 and ctrl.nu == 1 and ctrl.H == 1
+        ctrl.is_static and ctrl.nx == 1 and ctrl.nu == 1 and ctrl.H == 1
         and ctrl.projection in ("exact", "radial") and ctrl.uses_one_step_estimator
     )
 
@@ -702,9 +707,24 @@ def _gradient_map(ctrl: OCOController) -> np.ndarray:
     for j in range(1, H + 1):
         for k in range(nx):
             Xmap[n_mw + (j - 1) * nx + k] = Apow[j - 1][:, k]
-    Umap = Sel0 - Xmap @ ctrl.K.T
-    rmap = Xmap @ ctrl.Q - Umap @ ctrl.R @ ctrl.K
-    blocks = [Umap @ ctrl.R] + [rmap @ G[j - 1] for j in range(1, H + 1)]
+    if ctrl.is_static:
+        Umap = Sel0 - Xmap @ ctrl.K.T
+        rmap = Xmap @ ctrl.Q - Umap @ ctrl.R @ ctrl.K
+        blocks = [Umap @ ctrl.R] + [rmap @ G[j - 1] for j in range(1, H + 1)]
+        return 2.0 * ctrl.eta * np.hstack(blocks)
+    # K(z): y_K,t = Σ_j Gu_j M W_{t-j} + Fu_j e_{t-j+1} replaces K x̃_t, and
+    # a_j = G_jᵀ Q x̃_t − Gu_jᵀ R ũ_t (module docstring of robust_oco_cert.oco).
+    Gu, Fu = ctrl.baseline_gain_matrices, ctrl.baseline_disturbance_matrices
+    Ymap = np.zeros((n_in, nu))
+    for m in range(nu):
+        for j in range(1, H + 1):
+            Ymap[m * (H + 1) + j] = Gu[j - 1][:, m]
+    for j in range(1, H + 1):
+        for k in range(nx):
+            Ymap[n_mw + (j - 1) * nx + k] = Fu[j - 1][:, k]
+    URmap = (Sel0 - Ymap) @ ctrl.R
+    XQmap = Xmap @ ctrl.Q
+    blocks = [URmap] + [XQmap @ G[j - 1] - URmap @ Gu[j - 1] for j in range(1, H + 1)]
     return 2.0 * ctrl.eta * np.hstack(blocks)
 
 
@@ -747,19 +767,29 @@ def _run_batch(
     nx, H = ctrl.nx, ctrl.H
     nw = nx * H
     E = ctrl.estimator
-    ne = E.nstates
-    ns = nx + ne
+    ne, nk = E.nstates, ctrl.nk
+    ns = nx + ne + nk
     implicit = bool(np.any(E.De2))
     consistent, learn = ctrl.ideal_index == "consistent", ctrl.learn
-    KT = np.ascontiguousarray(ctrl.K.T)
+    static = ctrl.is_static
+    if static:
+        KT = np.ascontiguousarray(ctrl.K.T)
+    else:  # y_K = [x, x^e, x_K] @ Cy, so u = M W_t - y_K
+        Kz = ctrl.baseline.system
+        Cy = np.zeros((ns, nu))
+        Cy[:nx], Cy[nx + ne:] = Kz.D.T, Kz.C.T
     QR = np.block([[ctrl.Q, np.zeros((nx, nu))], [np.zeros((nu, nx)), ctrl.R]])
-    Cw = np.vstack([E.De1.T, E.Ce.T])  # ŵ (without De2 u) = [x, x^e] @ Cw
-    # [x, x^e, u, v] @ Pstep = [x⁺, x^e⁺]: x⁺ = A x + B v, x^e⁺ = Ae x^e + Be1 x + Be2 u.
+    Cw = np.vstack([E.De1.T, E.Ce.T, np.zeros((nk, nx))])  # ŵ (without De2 u) = S @ Cw
+    # [x, x^e, x_K, u, v] @ Pstep = [x⁺, x^e⁺, x_K⁺]: x⁺ = A x + B v,
+    # x^e⁺ = Ae x^e + Be1 x + Be2 u, x_K⁺ = AK x_K + BK x (no x_K for a static K).
+    se = nx + ne
     Pstep = np.zeros((ns + 2 * nu, ns))
-    Pstep[:nx, :nx], Pstep[:nx, nx:] = ctrl.A.T, E.Be1.T
-    Pstep[nx:ns, nx:] = E.Ae.T
-    Pstep[ns:ns + nu, nx:] = E.Be2.T
+    Pstep[:nx, :nx], Pstep[:nx, nx:se] = ctrl.A.T, E.Be1.T
+    Pstep[nx:se, nx:se] = E.Ae.T
+    Pstep[ns:ns + nu, nx:se] = E.Be2.T
     Pstep[ns + nu:, :nx] = ctrl.B.T
+    if not static:
+        Pstep[:nx, se:], Pstep[se:ns, se:] = Kz.B.T, Kz.A.T
     Gstep = _gradient_map(ctrl)
     groups = _plant_groups(deltas)
     xd = [np.zeros((g.rows.stop - g.rows.start, g.nstates)) for g in groups]
@@ -767,7 +797,7 @@ def _run_batch(
     beta_rows = np.ascontiguousarray(np.broadcast_to(betas[:, None], (nb, nu)))
     zero_rows = beta_rows == 0.0
 
-    S = np.zeros((nb, ns))  # [x, x^e]
+    S = np.zeros((nb, ns))  # [x, x^e, x_K]
     M, _ = _project_batch(
         np.repeat(ctrl.M0_given[None], nb, axis=0), beta_rows, zero_rows, ctrl.projection
     )
@@ -791,7 +821,9 @@ def _run_batch(
             L = win[:, i0:i0 + H + 1]  # L[:, j] = W_{t-j}, j = 0..H (ŵ_t not yet written)
             if implicit:  # (I - M^[0] De2) u = -K x + M^[0] c + Σ_{i≥1} M^[i] ŵ_{t-i}
                 M0 = M[:, :, :nx]
-                rhs = (M @ L[:, 0, :, None])[..., 0] + (M0 @ c[..., None])[..., 0] - x @ KT
+                rhs = (M @ L[:, 0, :, None])[..., 0] + (M0 @ c[..., None])[..., 0] - (
+                    x @ KT if static else S @ Cy
+                )
                 try:
                     u = np.linalg.solve(np.eye(nu) - M0 @ E.De2, rhs[..., None])[..., 0]
                 except np.linalg.LinAlgError as exc:
@@ -803,7 +835,7 @@ def _run_batch(
             else:
                 hist[:, i0] = c
                 MW = M @ L.transpose(0, 2, 1)
-                u = MW[:, :, 0] - x @ KT
+                u = MW[:, :, 0] - (x @ KT if static else S @ Cy)
             XU = np.concatenate((x, u), axis=1)
             ok = np.abs(XU).max(axis=1) <= thr
             if not ok.all():  # a diverged run is zeroed, with zero input: it stays at zero
@@ -877,8 +909,8 @@ def simulate(
     Parameters
     ----------
     controller : OCOController or mapping
-        The controller, or its constructor arguments (``A, B, K, H, eta, Q, R``, …). Its running
-        state is not used or changed.
+        The controller, or its constructor arguments (``A, B, K, H, eta, Q, R``, …; ``K`` a
+        static gain or an LTI ``K(z)``). Its running state is not used or changed.
     Delta : system, optional
         Uncertainty ``Δ`` (``nu × nu`` discrete LTI system in any form
         :func:`robust_oco_cert.systems.as_system` accepts; a static gain too). ``None``: the
@@ -895,7 +927,8 @@ def simulate(
         Factor of the divergence criterion (module docstring); default 1e6.
     engine : {"auto", "scalar", "batch", "reference"}, optional
         Implementation (module docstring). ``"scalar"`` raises :class:`InputError` where it does
-        not apply.
+        not apply (MIMO, ``H > 1``, a general estimator, ``"cvxpy"`` projection, or an LTI
+        baseline ``K(z)``); ``"auto"`` then picks ``"batch"``.
 
     Returns
     -------
@@ -907,6 +940,14 @@ def simulate(
     >>> traj = simulate(c, T=1000)
     >>> traj.diverged, round(traj.average_cost, 1)
     (False, 7365.4)
+
+    The same plant with the LTI baseline ``K(z) = 0.075 / (z − 0.5)`` (the ``"batch"`` engine):
+
+    >>> from robust_oco_cert import DiscreteSystem
+    >>> Kz = DiscreteSystem([[0.5]], [[0.5]], [[0.15]], [[0.0]])
+    >>> tz = simulate(c.replace(K=Kz), T=1000)
+    >>> tz.engine, tz.diverged, round(tz.average_cost, 1)
+    ('batch', False, 7373.4)
     """
     ctrl = _resolve_controller(controller)
     check_options(engine, "engine", ENGINES)
@@ -914,6 +955,11 @@ def simulate(
     delta = _resolve_delta(Delta, ctrl.nu, "Delta")
     thr = _check_threshold(divergence_threshold) * max(1.0, float(np.max(np.abs(d))))
     scalar = _scalar_applies(ctrl)
+    if engine == "scalar" and not ctrl.is_static:
+        raise InputError(
+            f"engine='scalar' supports only a static baseline gain K; this controller's baseline "
+            f"is an LTI K(z) with {ctrl.nk} state(s); use engine='batch' (or 'reference')"
+        )
     if engine == "scalar" and not scalar:
         raise InputError(
             "engine='scalar' needs nx = nu = H = 1, the one-step estimator and projection "

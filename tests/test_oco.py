@@ -13,6 +13,7 @@ from robust_oco_cert import DimensionError, InputError, NotStabilizingError, Uns
 from robust_oco_cert.lft import Estimator
 from robust_oco_cert.oco import OCOController
 from robust_oco_cert.projections import induced_inf_norm
+from robust_oco_cert.systems import DiscreteSystem
 
 #: Central differences of a quadratic are exact up to rounding; relative tolerance on the gradient.
 FD_RTOL = 1e-6
@@ -308,3 +309,132 @@ def test_bad_matrices():
         c.ideal_gradient([[0.0]], [[1.0]])
     with pytest.raises(DimensionError, match="M has the wrong number of columns"):
         c.ideal_cost([[0.0, 1.0]], [[1.0], [1.0]])
+
+
+# ------------------------------------------------------------------------------------------
+# LTI baseline K(z) (SPEC 1: "support both a static gain and a discrete state-space K(z)")
+# ------------------------------------------------------------------------------------------
+def lti_problem(seed: int, nx: int, nu: int, nk: int, H: int, ideal_index: str = "consistent"):
+    """A random stable plant with an nk-state K(z) (small gains, so the loop stays Schur)."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((nx, nx))
+    A *= 0.8 / max(np.max(np.abs(np.linalg.eigvals(A))), 1e-12)
+    B = rng.standard_normal((nx, nu))
+    Ak = rng.standard_normal((nk, nk))
+    Ak *= 0.6 / max(np.max(np.abs(np.linalg.eigvals(Ak))), 1e-12)
+    Bk, Ck, Dk = (rng.standard_normal(s) for s in ((nk, nx), (nu, nk), (nu, nx)))
+    scale = 0.3
+    while True:  # shrink the controller gains until the loop of plant and K(z) is Schur
+        Kz = DiscreteSystem(Ak, scale * Bk, scale * Ck, scale * Dk)
+        loop = np.block([[A - B @ Kz.D, -B @ Kz.C], [Kz.B, Kz.A]])
+        if np.max(np.abs(np.linalg.eigvals(loop))) < 0.95:
+            break
+        scale *= 0.5
+    Lq = rng.standard_normal((nx, nx))
+    Lr = rng.standard_normal((nu, nu))
+    ctrl = OCOController(A, B, Kz, H=H, eta=1e-2, Q=Lq @ Lq.T, R=Lr @ Lr.T + 0.1 * np.eye(nu),
+                         ideal_index=ideal_index)
+    M = rng.standard_normal((nu, nx * H))
+    w = rng.standard_normal((2 * H, nx))
+    return ctrl, M, w
+
+
+def static_as_system(K: np.ndarray) -> DiscreteSystem:
+    nu, nx = K.shape
+    return DiscreteSystem(np.zeros((0, 0)), np.zeros((0, nx)), np.zeros((nu, 0)), K)
+
+
+@pytest.mark.parametrize("ideal_index", ["consistent", "paper"])
+@pytest.mark.parametrize(("nx", "nu", "H"), [(1, 1, 1), (2, 1, 3), (3, 2, 2)])
+def test_zero_state_baseline_equals_static_gain(nx, nu, H, ideal_index):
+    # A static K given as a system without states is the static-gain controller, bit for bit.
+    ctrl, M, w = random_problem(nx * 7 + nu + H, nx, nu, H, ideal_index)
+    other = OCOController(ctrl.A, ctrl.B, static_as_system(ctrl.K), H=H, eta=ctrl.eta, Q=ctrl.Q,
+                          R=ctrl.R, ideal_index=ideal_index)
+    assert other.is_static and other.nk == 0
+    np.testing.assert_array_equal(other.K, ctrl.K)
+    np.testing.assert_array_equal(other.ideal_gradient(M, w), ctrl.ideal_gradient(M, w))
+    assert other.ideal_cost(M, w) == ctrl.ideal_cost(M, w)
+    rng = np.random.default_rng(1)
+    for _ in range(6):
+        x = rng.standard_normal(nx)
+        np.testing.assert_array_equal(other.step(x), ctrl.step(x))
+    np.testing.assert_array_equal(other.gains, ctrl.gains)
+
+
+@pytest.mark.parametrize("ideal_index", ["consistent", "paper"])
+@pytest.mark.parametrize(("nx", "nu", "nk", "H"),
+                         [(1, 1, 1, 1), (1, 1, 2, 3), (2, 1, 1, 3), (3, 2, 2, 1), (3, 2, 1, 3)])
+def test_gradient_with_lti_baseline_matches_finite_differences(nx, nu, nk, H, ideal_index):
+    ctrl, M, w = lti_problem(nx * 100 + nu * 10 + nk + H, nx, nu, nk, H, ideal_index)
+    assert not ctrl.is_static and ctrl.nk == nk
+    fd = finite_difference_gradient(ctrl, M, w)
+    g = ctrl.ideal_gradient(M, w)
+    np.testing.assert_allclose(g, fd, rtol=0, atol=FD_RTOL * np.max(np.abs(fd)))
+    # g is quadratic: the central difference with a large step is exact too
+    E = np.random.default_rng(nk).standard_normal(M.shape)
+    lhs = ctrl.ideal_cost(M + E, w) - ctrl.ideal_cost(M - E, w)
+    assert lhs == pytest.approx(2.0 * float(np.sum(g * E)), rel=1e-9,
+                                abs=1e-9 * ctrl.ideal_cost(M, w))
+
+
+def test_lti_baseline_rollout_carries_the_controller_state():
+    # H = 2, nx = nu = nk = 1, by hand: K(z) = (a, b, c, d), e = w (consistent index), M = 0.
+    A, B, (a, b, c, d) = 0.9, 0.1, (0.5, 1.0, 0.2, 0.1)
+    ctrl = OCOController(A, B, ([[a]], [[b]], [[c]], [[d]]), H=2, eta=1e-3, Q=1.0, R=1.0)
+    w = np.array([[0.0], [0.0], [1.0], [2.0]])  # ŵ_{t-1} = 1, ŵ_t = 2
+    x, u = ctrl.ideal_rollout(np.zeros((1, 2)), w)
+    x1 = 1.0  # x̃_{t-1} = ŵ_{t-1}; x̃_K,{t-1} = 0
+    u1 = -d * x1
+    xk2 = b * x1
+    x2 = A * x1 + B * u1 + 2.0
+    np.testing.assert_allclose(x[:, 0], [0.0, x1, x2], rtol=1e-15)
+    np.testing.assert_allclose(u[:, 0], [0.0, u1, -(c * xk2 + d * x2)], rtol=1e-15)
+
+
+def test_step_applies_the_lti_baseline_law():
+    ctrl, M, _ = lti_problem(3, 2, 2, 2, 2)
+    frozen = ctrl.replace(M0=M, learn=False)
+    Kz = frozen.baseline.system
+    rng = np.random.default_rng(5)
+    xk = np.zeros(2)
+    hist = []
+    for _ in range(10):
+        x = rng.standard_normal(2)
+        u = frozen.step(x)
+        hist.append(frozen.w_hat[-1])
+        W = np.concatenate([hist[-1 - i] if i < len(hist) else np.zeros(2) for i in range(2)])
+        np.testing.assert_allclose(u, -(Kz.C @ xk + Kz.D @ x) + M @ W, rtol=1e-12, atol=1e-13)
+        xk = Kz.A @ xk + Kz.B @ x
+    frozen.reset()
+    assert np.all(frozen._xk == 0.0)
+
+
+def test_lti_baseline_that_does_not_stabilise():
+    # K(z) = 1/(z - 2) on its own is unstable and cannot be rescued by a small plant gain.
+    with pytest.raises(NotStabilizingError, match=r"eigenvalue 1\.9.*K\(z\)"):
+        OCOController(0.9, 0.1, ([[2.0]], [[1.0]], [[1.0]], [[0.15]]), **PAPER)
+    # a stable K(z) that destabilises the loop: x+ = 0.9 x - 0.1 * 20 x_K, x_K+ = 0.9 x_K + x
+    with pytest.raises(NotStabilizingError, match="eigenvalue"):
+        OCOController(0.9, 0.1, DiscreteSystem([[0.9]], [[1.0]], [[20.0]], [[0.0]]), **PAPER)
+
+
+def test_lti_baseline_properties_replace_and_to_dict():
+    Kz = DiscreteSystem([[0.5]], [[0.5]], [[0.15]], [[0.0]])
+    c = OCOController(0.9, 0.1, Kz, beta=1.5, **PAPER)
+    assert not c.is_static and c.nk == 1 and c.baseline.system is Kz
+    with pytest.raises(InputError, match="K\\(z\\)"):
+        _ = c.K
+    c2 = c.replace(beta=0.5)
+    assert c2.baseline.system is Kz and c2.beta == 0.5
+    d = c.to_dict()["K"]
+    assert d["static"] is False and d["A"] == [[0.5]] and d["C"] == [[0.15]]
+    assert c.baseline_gain_matrices.shape == (1, 1, 1)
+    # static: the baseline is a 0-state system with feedthrough K
+    s = OCOController(0.9, 0.1, 0.15, **PAPER)
+    assert s.baseline.is_static and s.baseline.system.D.tolist() == [[0.15]]
+    np.testing.assert_array_equal(s.baseline_gain_matrices, s.K @ s.gain_matrices)
+    # a tuple with the shape of a gain matrix stays a gain (as before K(z) was supported)
+    t = OCOController([[0.5, 0.1], [0.0, 0.3]], [[1.0], [0.5]], ((0.2, 0.1),), H=1, eta=1e-3,
+                      Q=np.eye(2), R=1.0)
+    assert t.is_static and t.K.tolist() == [[0.2, 0.1]]

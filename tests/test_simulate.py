@@ -479,3 +479,217 @@ def test_step_disturbance_switch_at_the_ends():
     assert np.all(step_disturbance(10, switch=10) == 100.0)
     d = step_disturbance(10, switch=0)
     assert d[0, 0] == 100.0 and np.all(d[1:] == -100.0)
+
+
+# ------------------------------------------------------------------------------------------
+# LTI baseline K(z)
+# ------------------------------------------------------------------------------------------
+#: The paper's Section V plant with a low-pass K(z) = 0.075 / (z - 0.5) (DC gain 0.15), as in
+#: examples/custom_estimator_and_lti_baseline.py.
+LOWPASS = DiscreteSystem([[0.5]], [[0.5]], [[0.15]], [[0.0]])
+
+
+def lti_controller(**changes) -> tuple[OCOController, object]:
+    ex = lai_seiler()
+    c = OCOController(ex.A, ex.B, LOWPASS, H=ex.H, eta=ex.eta, Q=ex.Q, R=ex.R)
+    return (c.replace(**changes) if changes else c), ex
+
+
+def mimo_lti_problem(seed: int = 0, H: int = 2):
+    """mimo_problem's plant and Delta with a 2-state K(z) (with feedthrough) instead of K."""
+    c, Delta = mimo_problem(seed, H)
+    rng = np.random.default_rng(seed + 100)
+    Kz = DiscreteSystem(np.diag([0.4, -0.3]), 0.2 * rng.standard_normal((2, 3)),
+                        0.2 * rng.standard_normal((2, 2)), c.K)
+    c = OCOController(c.A, c.B, Kz, H=H, eta=c.eta, Q=c.Q, R=c.R)
+    return c, Delta
+
+
+def lft_frozen_loop(ctrl: OCOController, M: np.ndarray, Delta: DiscreteSystem | None):
+    """Closed loop d -> x from build_lft(A, B, K(z)).P, q = Delta p and u_oco = M(z) w_hat.
+
+    Independent of the simulator and of OCOController: P (states [x; x^e; x_K], inputs
+    [q; u_oco; d], outputs [p; w_hat; x]) is closed with Delta and with the FIR filter
+    u_oco_t = sum_i M^[i] w_hat_{t-i}, whose state holds w_hat_{t-1} ... w_hat_{t-H+1}. The
+    one-step estimator has no feedthrough into w_hat and P has none from q into p, so the loop
+    is explicit; the matrices are read off the one-step map on unit vectors.
+    """
+    from robust_oco_cert.lft import build_lft
+
+    lft = build_lft(ctrl.A, ctrl.B, ctrl.baseline)
+    P = lft.P
+    nx, nu, H = ctrl.nx, ctrl.nu, ctrl.H
+    i_q, i_u, i_d = (slice(k * nu, (k + 1) * nu) for k in range(3))
+    o_p, o_w, o_x = slice(0, nu), slice(nu, nu + nx), slice(nu + nx, nu + 2 * nx)
+    assert np.all(P.D[o_w] == 0.0) and np.all(P.D[o_p, i_q] == 0.0)
+    D = Delta if Delta is not None else DiscreteSystem(np.zeros((0, 0)), np.zeros((0, nu)),
+                                                       np.zeros((nu, 0)), np.zeros((nu, nu)))
+    sizes = [P.nstates, D.nstates, (H - 1) * nx]
+    nz = sum(sizes)
+
+    def one_step(z, d):
+        xp, xd, wh = np.split(z, np.cumsum(sizes)[:-1])
+        w = P.C[o_w] @ xp
+        W = np.concatenate([w, wh])
+        u_oco = M @ W
+        p = P.C[o_p] @ xp + P.D[o_p, i_u] @ u_oco + P.D[o_p, i_d] @ d
+        q = D.C @ xd + D.D @ p
+        xp_next = P.A @ xp + P.B[:, i_q] @ q + P.B[:, i_u] @ u_oco + P.B[:, i_d] @ d
+        z_next = np.concatenate([xp_next, D.A @ xd + D.B @ p, W[:(H - 1) * nx]])
+        return z_next, P.C[o_x] @ xp
+
+    Acl = np.column_stack([one_step(e, np.zeros(nu))[0] for e in np.eye(nz)])
+    Bcl = np.column_stack([one_step(np.zeros(nz), e)[0] for e in np.eye(nu)])
+    Ccl = np.column_stack([one_step(e, np.zeros(nu))[1] for e in np.eye(nz)])
+    return DiscreteSystem(Acl, Bcl, Ccl, np.zeros((nx, nu)))
+
+
+def direct_baseline_loop(A, B, Kz: DiscreteSystem, Delta, d: np.ndarray):
+    """Plant + K(z) alone (u = -y_K) by a plain loop; returns states, inputs, per-step cost."""
+    nx, nu = B.shape
+    x, xk = np.zeros(nx), np.zeros(Kz.nstates)
+    xd = np.zeros(0 if Delta is None else Delta.nstates)
+    X, U = np.zeros((d.shape[0], nx)), np.zeros((d.shape[0], nu))
+    for t in range(d.shape[0]):
+        u = -(Kz.C @ xk + Kz.D @ x)
+        X[t], U[t] = x, u
+        p = u + d[t]
+        q = np.zeros(nu)
+        if Delta is not None:
+            q = Delta.C @ xd + Delta.D @ p
+            xd = Delta.A @ xd + Delta.B @ p
+        xk = Kz.A @ xk + Kz.B @ x
+        x = A @ x + B @ (p + q)
+    return X, U
+
+
+@pytest.mark.parametrize("engine", ["scalar", "batch", "reference"])
+@pytest.mark.parametrize("beta", [0.0, 1.5, math.inf])
+def test_zero_state_baseline_simulates_exactly_like_static_gain(engine, beta):
+    c, ex = example_controller("output", beta=beta)
+    K0 = DiscreteSystem(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), ex.K)
+    c0 = OCOController(ex.A, ex.B, K0, H=ex.H, eta=ex.eta, Q=ex.Q, R=ex.R, beta=beta)
+    a = simulate(c, Delta=ex.Delta, T=300, engine=engine)
+    b = simulate(c0, Delta=ex.Delta, T=300, engine=engine)
+    assert a.engine == b.engine == engine
+    for name in ("states", "inputs", "w_hat", "gains", "cost"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    assert a.projection_steps == b.projection_steps
+
+
+def test_zero_state_baseline_mimo_batch_and_sweep_exact():
+    c, Delta = mimo_problem(1, H=2)
+    K0 = DiscreteSystem(np.zeros((0, 0)), np.zeros((0, 3)), np.zeros((2, 0)), c.K)
+    c0 = OCOController(c.A, c.B, K0, H=2, eta=c.eta, Q=c.Q, R=c.R, beta=0.3)
+    c = c.replace(beta=0.3)
+    d = random_disturbance(150, seed=4, scale=1.0, nu=2)
+    np.testing.assert_array_equal(simulate(c0, Delta=Delta, disturbance=d).states,
+                                  simulate(c, Delta=Delta, disturbance=d).states)
+    s0 = beta_sweep(c0, [0.0, 0.3], plants={"p": Delta}, disturbance=d)
+    s = beta_sweep(c, [0.0, 0.3], plants={"p": Delta}, disturbance=d)
+    np.testing.assert_array_equal(s0.cost, s.cost)
+
+
+@pytest.mark.parametrize("engine", ["auto", "batch", "reference"])
+def test_fixed_gain_with_lti_baseline_matches_lft_impulse_response_siso(engine):
+    c, ex = lti_controller(M0=[[-0.6]], learn=False)
+    loop = lft_frozen_loop(c, c.M0, ex.Delta)
+    assert spectral_radius(loop.A) < 1.0
+    d = ex.disturbance()[:, None]
+    tr = simulate(c, Delta=ex.Delta, disturbance=d, engine=engine)
+    assert tr.engine == ("batch" if engine == "auto" else engine)
+    np.testing.assert_allclose(tr.states, convolve(loop, d), rtol=CONV_RTOL, atol=1e-9)
+    assert np.all(tr.gains == -0.6)
+
+
+@pytest.mark.parametrize("H", [1, 3])
+@pytest.mark.parametrize("engine", ["batch", "reference"])
+def test_fixed_gain_with_lti_baseline_matches_lft_impulse_response_mimo(H, engine):
+    c, Delta = mimo_lti_problem(2, H=H)
+    M = 0.05 * np.random.default_rng(0).standard_normal((2, 3 * H))
+    c = c.replace(M0=M, learn=False)
+    loop = lft_frozen_loop(c, M, Delta)
+    assert spectral_radius(loop.A) < 1.0
+    d = random_disturbance(150, seed=3, nu=2)
+    tr = simulate(c, Delta=Delta, disturbance=d, engine=engine)
+    ref = convolve(loop, d)
+    np.testing.assert_allclose(tr.states, ref, rtol=CONV_RTOL, atol=1e-9 * np.abs(ref).max())
+    # the static-K loop is a different system: K(z) really acts
+    static = convolve(frozen_loop(mimo_problem(2, H=H)[0].replace(M0=M), M, Delta), d)
+    assert not np.allclose(static, ref, atol=1e-3 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("engine", ["batch", "reference"])
+def test_perfect_model_estimator_with_lti_baseline(engine):
+    # Delta = 0: w_t = B d_{t-1} exactly, also with K(z) (u-OCO learning, u varies)
+    c, _ = lti_controller()
+    tr = simulate(c, disturbance="random", seed=2, T=300, engine=engine)
+    expected = np.vstack([np.zeros((1, 1)), tr.disturbance[:-1] @ c.B.T])
+    np.testing.assert_allclose(tr.w_hat, expected, rtol=0,
+                               atol=RECON_RTOL * np.max(np.abs(tr.states)))
+    cm, _ = mimo_lti_problem(3, H=3)
+    d = random_disturbance(200, seed=5, scale=1.0, nu=2)
+    tm = simulate(cm, disturbance=d, engine=engine)
+    assert not tm.diverged
+    expected = np.vstack([np.zeros((1, 3)), d[:-1] @ cm.B.T])
+    np.testing.assert_allclose(tm.w_hat, expected, rtol=0,
+                               atol=RECON_RTOL * np.max(np.abs(tm.states)))
+
+
+@pytest.mark.parametrize("projection", ["exact", "radial"])
+@pytest.mark.parametrize("ideal_index", ["consistent", "paper"])
+def test_batch_matches_reference_with_lti_baseline(projection, ideal_index):
+    c, Delta = mimo_lti_problem(4, H=3)
+    c = c.replace(beta=0.3, projection=projection, ideal_index=ideal_index)
+    d = sinusoid_disturbance(250, nu=2, period=23.0, amplitude=5.0)
+    a = simulate(c, Delta=Delta, disturbance=d, engine="batch")
+    b = simulate(c, Delta=Delta, disturbance=d, engine="reference")
+    assert a.projection_steps == b.projection_steps > 0
+    for name in ("states", "inputs", "w_hat", "gains"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=ENGINE_RTOL,
+                                   atol=1e-11)
+
+
+def test_batch_matches_reference_with_lti_baseline_and_feedthrough_estimator():
+    A, B = np.array([[0.5, 0.1], [0.0, 0.3]]), np.array([[1.0], [0.5]])
+    Kz = DiscreteSystem([[0.3]], [[0.2, -0.1]], [[0.4]], [[0.2, 0.1]])
+    est = Estimator(Ae=[[0.2]], Be1=[[0.1, -0.3]], Be2=[[0.4]], Ce=[[1.0], [0.5]],
+                    De1=np.eye(2), De2=[[0.3], [-0.2]])
+    c = OCOController(A, B, Kz, H=2, eta=1e-3, Q=np.eye(2), R=1.0, estimator=est, beta=0.8)
+    Delta = DiscreteSystem([[0.4]], [[0.3]], [[0.5]], [[0.1]])
+    d = random_disturbance(200, seed=9, scale=2.0)
+    a = simulate(c, Delta=Delta, disturbance=d)
+    b = simulate(c, Delta=Delta, disturbance=d, engine="reference")
+    assert a.engine == "batch"
+    np.testing.assert_allclose(a.states, b.states, rtol=ENGINE_RTOL, atol=1e-12)
+    np.testing.assert_allclose(a.gains, b.gains, rtol=ENGINE_RTOL, atol=1e-12)
+
+
+def test_scalar_engine_refuses_lti_baseline_and_auto_uses_batch():
+    c, ex = lti_controller()
+    with pytest.raises(InputError, match="engine='scalar'.*K\\(z\\).*engine='batch'"):
+        simulate(c, T=10, engine="scalar")
+    assert simulate(c, T=10).engine == "batch"
+    # the mapping form takes a K(z) too
+    tr = simulate({"A": ex.A, "B": ex.B, "K": LOWPASS, "H": 1, "eta": ex.eta, "Q": ex.Q,
+                   "R": ex.R}, T=10)
+    assert tr.engine == "batch" and not tr.diverged
+
+
+@pytest.mark.parametrize("imperfect", [False, True])
+def test_sweep_with_lti_baseline_beta_zero_is_pure_baseline_feedback(imperfect):
+    c, ex = lti_controller()
+    Delta = ex.Delta if imperfect else None
+    d = ex.disturbance()[:, None]
+    betas = [0.0, 0.5, 1.5]
+    sw = beta_sweep(c, betas, plants={"p": Delta}, disturbance=d)
+    X, U = direct_baseline_loop(ex.A, ex.B, LOWPASS, Delta, d)
+    cost = (X @ ex.Q * X).sum(axis=1) + (U @ ex.R * U).sum(axis=1)
+    np.testing.assert_allclose(sw.cost[0, 0], cost, rtol=CONV_RTOL, atol=1e-9)
+    assert sw.average_cost[0, 0] == pytest.approx(cost.sum() / (d.shape[0] - 1), rel=CONV_RTOL)
+    assert sw.peak_state[0, 0] == pytest.approx(np.abs(X).max(), rel=CONV_RTOL)
+    for j, b in enumerate(betas):
+        tr = simulate(c.replace(beta=b), Delta=Delta, disturbance=d, engine="reference")
+        np.testing.assert_allclose(sw.cost[0, j], tr.cost, rtol=ENGINE_RTOL, atol=1e-9)
+        assert sw.projection_steps[0, j] == tr.projection_steps
+    assert sw.average_cost[0, 2] < sw.average_cost[0, 0]  # learning helps on the step
