@@ -11,10 +11,15 @@ results extend to an LTI ``K(z)``). On the paper's Section V example this script
    low-pass ``K(z)``) with ``certify_margin`` and prints the table: the norm-bounded ``beta``
    (Theorem 2) and the known-Delta ``beta`` for the paper's ``F``;
 3. simulates the OCO controller with the default and the filtered estimator on the true plant
-   ``G F`` (the simulator takes static baselines) and plots ``w_hat`` and the per-step cost.
+   ``G F`` and plots ``w_hat`` and the per-step cost;
+4. runs the OCO controller with the ``K(z)`` baseline (and, for comparison, the static gain) on
+   the true plant of the paper's *scaled* realization, where U-OCO diverges, over a grid of
+   ``beta``, next to each baseline's known-Delta certificate, and checks that every ``beta`` up
+   to the certified one stays bounded.
 
 Run headless (about a second): ``python examples/custom_estimator_and_lti_baseline.py
-[DIR]`` (``DIR`` defaults to ``docs/figures``; writes ``custom_estimator.png``).
+[DIR]`` (``DIR`` defaults to ``docs/figures``; writes ``custom_estimator.png`` and
+``lti_baseline_sweep.png``).
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from robust_oco_cert import (  # noqa: E402
     DiscreteSystem,
     Estimator,
     OCOController,
+    beta_sweep,
     certify_margin,
     lai_seiler,
     simulate,
@@ -39,6 +45,7 @@ from robust_oco_cert import (  # noqa: E402
 
 ALPHAS = (0.0, 0.5, 0.8)  # filter poles of the estimator; 0 is eq. (what) itself
 BETA_SIM = 1.5  # the paper's C-OCO bound
+SWEEP_BETAS = np.r_[0.0, np.linspace(0.125, 4.0, 32), np.inf]  # section 4; inf is U-OCO
 
 
 def filtered_estimator(A: np.ndarray, B: np.ndarray, alpha: float) -> Estimator:
@@ -68,6 +75,51 @@ def baselines() -> dict[str, object]:
     lowpass = DiscreteSystem([[0.5]], [[0.5]], [[0.15]], [[0.0]])  # DC gain 0.15
     return {"K = 0.15 (paper)": 0.15, "K = 0.10": 0.10, "K = 0.05": 0.05,
             "K(z) = 0.075/(z - 0.5)": lowpass}
+
+
+def lti_baseline_sweep(out: Path) -> bool:
+    """Section 4: the OCO controller with ``K(z)`` in simulation next to its certificate.
+
+    Returns whether every ``beta`` up to the certified one stayed bounded (the claim checked).
+    """
+    ex = lai_seiler("scaled")  # B = 0.25: U-OCO diverges on the true plant G F
+    d = ex.disturbance()
+    lowpass = baselines()["K(z) = 0.075/(z - 0.5)"]
+    ok = True
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), layout="constrained")
+    finite = SWEEP_BETAS[np.isfinite(SWEEP_BETAS)]
+    marks, top = [], 0.0
+    for (name, K), color in zip({"K(z) = 0.075/(z - 0.5)": lowpass, "K = 0.15": ex.K}.items(),
+                                ("C0", "C1"), strict=True):
+        cert = certify_margin(ex.A, ex.B, K, Delta=ex.Delta).known_delta.beta
+        ctrl = OCOController(ex.A, ex.B, K, H=ex.H, eta=ex.eta, Q=ex.Q, R=ex.R)
+        sw = beta_sweep(ctrl, SWEEP_BETAS, plants={"G F": ex.Delta}, disturbance=d)
+        cost, div = sw.average_cost[0], sw.diverged[0]
+        unsafe = SWEEP_BETAS[div]
+        inside = SWEEP_BETAS <= cert
+        ok &= not div[inside].any()
+        print(f"scaled example, {name}: certified (known Delta) beta = {cert:.4f}; "
+              f"J_T/T at beta = 0: {cost[0]:.0f}, at the largest certified grid beta "
+              f"{SWEEP_BETAS[inside].max():g}: {cost[inside][-1]:.0f}; diverged for beta in "
+              f"{[float(b) for b in unsafe]}")
+        fin = np.isfinite(SWEEP_BETAS)
+        ax.semilogy(finite, np.where(div[fin], np.nan, cost[fin]), "o-", ms=3, lw=1.2,
+                    color=color, label=f"{name}")
+        marks.append((finite[div[fin]], color))
+        top = max(top, float(np.max(cost[~div])))
+        ax.axvline(cert, color=color, ls="--", lw=1.0, label=f"certified beta = {cert:.3f}")
+    for k, (b, color) in enumerate(marks):  # diverged runs, in a row above the curves
+        ax.plot(b, np.full(b.size, top * 10.0 ** (1 + 0.5 * k)), "x", color=color, ms=7)
+    ax.set_xlabel(r"$\beta$")
+    ax.set_ylabel(r"$J_T / T$ on the true plant $G F$")
+    ax.set_title("C-OCO with a static K and with K(z), scaled example (x: diverged)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    path = out / "lti_baseline_sweep.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    print(f"wrote {path}")
+    return bool(ok)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -117,6 +169,10 @@ def main(argv: list[str] | None = None) -> int:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     print(f"wrote {path}")
+
+    if not lti_baseline_sweep(out):
+        print("FAILED: a beta below the certified one diverged")
+        return 1
     return 0
 
 
