@@ -107,7 +107,8 @@ def lti_baseline_sweep(out: Path) -> bool:
                     color=color, label=f"{name}")
         marks.append((finite[div[fin]], color))
         top = max(top, float(np.max(cost[~div])))
-        ax.axvline(cert, color=color, ls="--", lw=1.0, label=f"certified beta = {cert:.3f}")
+        ax.axvline(cert, color=color, ls="--", lw=1.0,
+                   label=f"known-Delta certified beta = {cert:.3f}")
     for k, (b, color) in enumerate(marks):  # diverged runs, in a row above the curves
         ax.plot(b, np.full(b.size, top * 10.0 ** (1 + 0.5 * k)), "x", color=color, ms=7)
     ax.set_xlabel(r"$\beta$")
