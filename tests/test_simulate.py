@@ -223,8 +223,10 @@ def test_scalar_batch_reference_agree(beta, imperfect, ideal_index, projection):
 
 @pytest.mark.parametrize("projection", ["exact", "radial"])
 @pytest.mark.parametrize("ideal_index", ["consistent", "paper"])
-def test_batch_matches_reference_mimo(projection, ideal_index):
-    c, Delta = mimo_problem(4, H=3)
+@pytest.mark.parametrize("baseline", ["static K", "K(z)"])
+def test_batch_matches_reference_mimo(projection, ideal_index, baseline):
+    problem = mimo_problem if baseline == "static K" else mimo_lti_problem
+    c, Delta = problem(4, H=3)
     c = c.replace(beta=0.3, projection=projection, ideal_index=ideal_index)
     d = sinusoid_disturbance(250, nu=2, period=23.0, amplitude=5.0)
     a = simulate(c, Delta=Delta, disturbance=d, engine="batch")
@@ -235,8 +237,11 @@ def test_batch_matches_reference_mimo(projection, ideal_index):
                                    atol=1e-11)
 
 
-def test_batch_matches_reference_with_feedthrough_estimator():
-    A, B, K = np.array([[0.5, 0.1], [0.0, 0.3]]), np.array([[1.0], [0.5]]), np.array([[0.2, 0.1]])
+@pytest.mark.parametrize("baseline", ["static K", "K(z)"])
+def test_batch_matches_reference_with_feedthrough_estimator(baseline):
+    A, B = np.array([[0.5, 0.1], [0.0, 0.3]]), np.array([[1.0], [0.5]])
+    K = (np.array([[0.2, 0.1]]) if baseline == "static K"
+         else DiscreteSystem([[0.3]], [[0.2, -0.1]], [[0.4]], [[0.2, 0.1]]))
     est = Estimator(Ae=[[0.2]], Be1=[[0.1, -0.3]], Be2=[[0.4]], Ce=[[1.0], [0.5]],
                     De1=np.eye(2), De2=[[0.3], [-0.2]])
     c = OCOController(A, B, K, H=2, eta=1e-3, Q=np.eye(2), R=1.0, estimator=est, beta=0.8)
@@ -634,35 +639,6 @@ def test_perfect_model_estimator_with_lti_baseline(engine):
     expected = np.vstack([np.zeros((1, 3)), d[:-1] @ cm.B.T])
     np.testing.assert_allclose(tm.w_hat, expected, rtol=0,
                                atol=RECON_RTOL * np.max(np.abs(tm.states)))
-
-
-@pytest.mark.parametrize("projection", ["exact", "radial"])
-@pytest.mark.parametrize("ideal_index", ["consistent", "paper"])
-def test_batch_matches_reference_with_lti_baseline(projection, ideal_index):
-    c, Delta = mimo_lti_problem(4, H=3)
-    c = c.replace(beta=0.3, projection=projection, ideal_index=ideal_index)
-    d = sinusoid_disturbance(250, nu=2, period=23.0, amplitude=5.0)
-    a = simulate(c, Delta=Delta, disturbance=d, engine="batch")
-    b = simulate(c, Delta=Delta, disturbance=d, engine="reference")
-    assert a.projection_steps == b.projection_steps > 0
-    for name in ("states", "inputs", "w_hat", "gains"):
-        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=ENGINE_RTOL,
-                                   atol=1e-11)
-
-
-def test_batch_matches_reference_with_lti_baseline_and_feedthrough_estimator():
-    A, B = np.array([[0.5, 0.1], [0.0, 0.3]]), np.array([[1.0], [0.5]])
-    Kz = DiscreteSystem([[0.3]], [[0.2, -0.1]], [[0.4]], [[0.2, 0.1]])
-    est = Estimator(Ae=[[0.2]], Be1=[[0.1, -0.3]], Be2=[[0.4]], Ce=[[1.0], [0.5]],
-                    De1=np.eye(2), De2=[[0.3], [-0.2]])
-    c = OCOController(A, B, Kz, H=2, eta=1e-3, Q=np.eye(2), R=1.0, estimator=est, beta=0.8)
-    Delta = DiscreteSystem([[0.4]], [[0.3]], [[0.5]], [[0.1]])
-    d = random_disturbance(200, seed=9, scale=2.0)
-    a = simulate(c, Delta=Delta, disturbance=d)
-    b = simulate(c, Delta=Delta, disturbance=d, engine="reference")
-    assert a.engine == "batch"
-    np.testing.assert_allclose(a.states, b.states, rtol=ENGINE_RTOL, atol=1e-12)
-    np.testing.assert_allclose(a.gains, b.gains, rtol=ENGINE_RTOL, atol=1e-12)
 
 
 def test_scalar_engine_refuses_lti_baseline_and_auto_uses_batch():
