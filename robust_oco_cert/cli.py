@@ -12,9 +12,11 @@ Commands
 ``reproduce --out DIR``
     Reproduce the paper's Section V (figures, summary.json, claims table).
 
-System files (``--system``): ``.json`` or ``.npz`` with keys ``A``, ``B``, ``K`` (arrays) and
-either ``delta`` (a number) or the uncertainty as ``Delta_A``, ``Delta_B``, ``Delta_C``,
-``Delta_D``; optional ``method``. ``.npz`` files are read with ``allow_pickle=False``.
+System files (``--system``): ``.json`` or ``.npz`` with keys ``A``, ``B``, the baseline as ``K``
+(a static gain) or as ``K_A``, ``K_B``, ``K_C``, ``K_D`` (an LTI controller ``K(z)`` from ``x``
+to ``u_base = -K(z) x``), and either ``delta`` (a number) or the uncertainty as ``Delta_A``,
+``Delta_B``, ``Delta_C``, ``Delta_D``; optional ``method``. ``.npz`` files are read with
+``allow_pickle=False``.
 
 Exit codes: 0 certified (or verified, or done), 1 not certified (or verification failed),
 2 bad input or error (one readable line on stderr, no traceback).
@@ -38,7 +40,8 @@ from .exceptions import CertificateFormatError, RobustOCOError
 __all__ = ["main", "load_system_file"]
 
 EXIT_OK, EXIT_NOT_CERTIFIED, EXIT_ERROR = 0, 1, 2
-_SYSTEM_KEYS = {"A", "B", "K", "delta", "Delta_A", "Delta_B", "Delta_C", "Delta_D", "method"}
+_SYSTEM_KEYS = {"A", "B", "K", "K_A", "K_B", "K_C", "K_D", "delta", "Delta_A", "Delta_B",
+                "Delta_C", "Delta_D", "method"}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -77,18 +80,20 @@ def load_system_file(path: str | Path) -> dict[str, Any]:
     unknown = set(raw) - _SYSTEM_KEYS
     if unknown:
         raise CertificateFormatError(f"unknown keys in {path.name}: {sorted(unknown)}")
-    missing = {"A", "B", "K"} - set(raw)
+    missing = {"A", "B"} - set(raw)
     if missing:
         raise CertificateFormatError(f"{path.name} lacks required keys {sorted(missing)}")
-    out: dict[str, Any] = {}
-    for key in ("A", "B", "K"):
-        out[key] = _numeric(raw[key], key, path.name)
-    dkeys = [k for k in ("Delta_A", "Delta_B", "Delta_C", "Delta_D") if k in raw]
-    if dkeys and len(dkeys) != 4:
-        raise CertificateFormatError(f"{path.name}: give all of Delta_A, Delta_B, Delta_C, Delta_D")
-    if dkeys:
-        out["Delta"] = tuple(_numeric(raw[k], k, path.name) for k in
-                             ("Delta_A", "Delta_B", "Delta_C", "Delta_D"))
+    out: dict[str, Any] = {key: _numeric(raw[key], key, path.name) for key in ("A", "B")}
+    Kz = _state_space(raw, "K", path.name)
+    if ("K" in raw) == (Kz is not None):
+        raise CertificateFormatError(
+            f"{path.name} must give the baseline either as K (a static gain) or as K_A, K_B, "
+            "K_C, K_D (an LTI controller K(z) from x to u_base = -K(z) x), not both or neither"
+        )
+    out["K"] = _numeric(raw["K"], "K", path.name) if Kz is None else Kz
+    Delta = _state_space(raw, "Delta", path.name)
+    if Delta is not None:
+        out["Delta"] = Delta
     if "delta" in raw:
         delta = _numeric(raw["delta"], "delta", path.name)
         if delta.size != 1:
@@ -101,6 +106,17 @@ def load_system_file(path: str | Path) -> dict[str, Any]:
     if "method" in raw:
         out["method"] = str(np.asarray(raw["method"]).item())
     return out
+
+
+def _state_space(raw: dict[str, Any], prefix: str, name: str) -> tuple[np.ndarray, ...] | None:
+    """Read ``(A, B, C, D)`` from the keys ``prefix_A`` .. ``prefix_D`` (all four or none)."""
+    keys = [f"{prefix}_{m}" for m in "ABCD"]
+    present = [k for k in keys if k in raw]
+    if not present:
+        return None
+    if len(present) != 4:
+        raise CertificateFormatError(f"{name}: give all of {', '.join(keys)}")
+    return tuple(_numeric(raw[k], k, name) for k in keys)
 
 
 def _numeric(value: Any, key: str, name: str) -> np.ndarray:

@@ -235,7 +235,14 @@ def _write(tmp_path, name, payload):
 
 @pytest.mark.parametrize("name,payload,needle", [
     ("wrong.json", {**PAPER, "delta": 1.0, "gain": 3}, "unknown keys in wrong.json: ['gain']"),
-    ("missing.json", {"A": [[0.9]], "delta": 1.0}, "lacks required keys ['B', 'K']"),
+    ("missing.json", {"A": [[0.9]], "delta": 1.0}, "lacks required keys ['B']"),
+    ("nok.json", {"A": [[0.9]], "B": [[0.1]], "delta": 1.0}, "either as K (a static gain)"),
+    ("bothk.json", {**PAPER, "delta": 1.0, "K_A": [[0.5]], "K_B": [[1.0]], "K_C": [[0.075]],
+                    "K_D": [[0.0]]}, "not both or neither"),
+    ("partialk.json", {"A": [[0.9]], "B": [[0.1]], "K_A": [[0.5]], "delta": 1.0},
+     "give all of K_A, K_B, K_C, K_D"),
+    ("unstablek.json", {"A": [[0.9]], "B": [[0.1]], "K_A": [[0.5]], "K_B": [[1.0]],
+                        "K_C": [[-5.0]], "K_D": [[0.0]], "delta": 1.0}, "does not stabilise"),
     ("nodelta.json", PAPER, "must give delta or Delta_A..Delta_D"),
     ("partial.json", {**PAPER, "Delta_A": [[0.5]]}, "give all of Delta_A"),
     ("text.json", {**PAPER, "A": [["a"]], "delta": 1.0}, "A must be a numeric array"),
@@ -322,3 +329,29 @@ def test_installed_console_script(tmp_path):
     proc = subprocess.run(["robust-oco-cert", "verify", str(cert)], capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.startswith("verified (for the P11 it stores):")
+
+
+def test_system_file_with_an_lti_baseline(capsys, tmp_path):
+    # K(z) = 0.075 / (z - 0.5) from x, as in the tutorial "Your own estimator and an LTI
+    # baseline K(z)": the CLI must give the Python API's numbers, and verify --system must
+    # check the certificate against that K(z)
+    from robust_oco_cert import certify_margin, lai_seiler
+
+    ex = lai_seiler()
+    Kz = ([[0.5]], [[1.0]], [[0.075]], [[0.0]])
+    system = {"A": ex.A.tolist(), "B": ex.B.tolist(), "delta": 2.0,
+              **{f"K_{m}": v for m, v in zip("ABCD", Kz, strict=True)}}
+    path = tmp_path / "kz.json"
+    path.write_text(json.dumps(system))
+    cert = tmp_path / "cert.json"
+    code, out, _ = _run(capsys, "certify", "--system", str(path), "--json", "--out", str(cert))
+    rep = certify_margin(ex.A, ex.B, Kz, delta=2.0)
+    assert rep.certified and code == 0
+    assert json.loads(out)["beta_certified"] == pytest.approx(rep.beta, rel=1e-12)
+    code, out, _ = _run(capsys, "verify", str(cert), "--system", str(path))
+    assert code == 0 and "verified for system file" in out
+    # a slower plant with the static K = 0.15 certifies only beta = 2.19 < 3.27 at delta = 2
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"A": [[0.95]], "B": [[0.1]], "K": [[0.15]], "delta": 2.0}))
+    code, out, _ = _run(capsys, "verify", str(cert), "--system", str(other))
+    assert code == 1 and "NOT verified" in out
