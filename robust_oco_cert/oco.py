@@ -81,10 +81,10 @@ from typing import Any
 import numpy as np
 
 from ._validation import as_matrix, check_nonnegative, check_options, check_positive
-from .exceptions import DimensionError, InputError, NotStabilizingError, NumericalError
+from .exceptions import DimensionError, InputError, NumericalError
 from .lft import Baseline, Estimator, as_baseline, baseline_loop
 from .projections import PROJECTION_METHODS, induced_inf_norm, project_linf_ball
-from .systems import STABILITY_MARGIN, DiscreteSystem
+from .systems import DiscreteSystem
 
 __all__ = ["IDEAL_INDICES", "OCOController"]
 
@@ -300,17 +300,8 @@ class OCOController:
             )
         est.check_dimensions(nx, nu)
         self._estimator = est
-        if base is None:
-            Acl = A_ - B_ @ K_
-            eig = np.linalg.eigvals(Acl)
-            k = int(np.argmax(np.abs(eig)))
-            if abs(eig[k]) >= 1.0 - STABILITY_MARGIN:
-                raise NotStabilizingError(
-                    f"K does not stabilise the nominal plant: A - B K has the eigenvalue "
-                    f"{eig[k]:.6g} of modulus {abs(eig[k]):.12g} >= 1 - {STABILITY_MARGIN:g}"
-                )
-        else:
-            Acl = baseline_loop(A_, B_, base)  # [[A - B DK, -B CK], [BK, AK]], checked Schur
+        # the loop build_lft checks: A - B K, or [[A - B DK, -B CK], [BK, AK]] for K(z)
+        Acl = baseline_loop(A_, B_, as_baseline(K_, nx=nx, nu=nu) if base is None else base)
         for arr in (A_, B_) if K_ is None else (A_, B_, K_):
             arr.setflags(write=False)
         self._A, self._B, self._K = A_, B_, K_

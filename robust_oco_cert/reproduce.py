@@ -243,13 +243,7 @@ class Reproduction:
 
     Examples
     --------
-    Skipped as a doctest: drawing the three figures takes about a second.
-
-    >>> import tempfile
-    >>> with tempfile.TemporaryDirectory() as out:  # doctest: +SKIP
-    ...     rep = reproduce(out, realization="output", betas=[0.0, 1.5])
-    ...     print(rep.report("output").claim("2").verdict, rep.claims_table.startswith("# "))
-    holds True
+    Returned by :func:`reproduce`, whose example reads its fields.
     """
 
     out_dir: str
@@ -800,7 +794,9 @@ def reproduce(
     >>> with tempfile.TemporaryDirectory() as out:  # doctest: +SKIP
     ...     rep = reproduce(out, realization="output", betas=[0.0, 1.5])
     ...     print(len(rep.files), os.path.basename(rep.files["output/beta_sweep"]))
+    ...     print(rep.report("output").claim("2").verdict, rep.claims_table.startswith("# "))
     7 beta_sweep.png
+    holds True
     """
     names: list[str]
     if isinstance(realization, str):
