@@ -314,7 +314,7 @@ class CampaignReport:
             ("N entries", "{}", 10), ("N viol", "{}", 7), ("undec", "{}", 6),
             ("disagree", "{}", 9), ("LP fail", "{}", 8), ("cert viol", "{}", 10),
             ("verify fail", "{}", 12), ("tamper ok/n", "{}", 12), ("CL runs", "{}", 8),
-            ("diverged", "{}", 9), ("peak/bound", "{:.2g}", 11), ("time s", "{:.1f}", 8),
+            ("diverged", "{}", 9), ("peak/bound", "{:.5f}", 11), ("time s", "{:.1f}", 8),
         ]
         rows = []
         for cat, row in self.summary().items():
