@@ -18,8 +18,10 @@ floating-point matrices, under the standard model of floating-point arithmetic
    and identical input columns once;
 2. exact scalings by powers of two (diagonal balancing of ``A``, unit-size columns of ``B`` and
    rows of ``C``), which change no ``N_ij`` and make the result independent of such scalings;
-3. the truncated sums ``sum_{k<=N} |h[k]|`` by blocked powers (module
-   :mod:`~robust_oco_cert.impulse_sums`), with a rigorous rounding margin;
+3. the truncated sums ``sum_{k<=N} |h[k]|``, with a rigorous rounding margin: from 40 states on
+   in a verified modal basis (module :mod:`~robust_oco_cert.modal_sums`, which bounds the
+   eigendecomposition's error and the nominal tail itself), otherwise, or if that route
+   declines, by blocked powers (module :mod:`~robust_oco_cert.impulse_sums`);
 4. a tail bound for ``sum_{k>N} |h[k]|`` by weighted Cauchy-Schwarz (discrete Rutland-Lane) with
    a Stein matrix whose inequality is *verified* in floating point.
 
@@ -50,6 +52,7 @@ from threadpoolctl import ThreadpoolController
 from ._validation import check_nonnegative, check_options, check_positive
 from .exceptions import HorizonError, InputError, NumericalError
 from .impulse_sums import BlockedSums, SumsState, choose_block, finite_sums
+from .modal_sums import MODAL_MIN_STATES, modal_sums
 from .rounding import gamma_n
 from .systems import STABILITY_MARGIN, DiscreteSystem, as_system
 
@@ -459,6 +462,21 @@ def _run_part(A: np.ndarray, B: np.ndarray, C: np.ndarray, absD: np.ndarray,
     n, m = B.shape
     p = C.shape[0]
     target = DEFAULT_RTOL if rtol is None else rtol
+    scale = row[:, None] * col[None, :]
+
+    def gap(res: SumsState) -> tuple[float, float]:
+        sums, t_, m_ = (x[:, inverse] * scale for x in (res.sums, res.tail, res.margin))
+        lo_e, up_e = _entry_bounds(sums, t_, m_, absD)
+        return _row_max(lo_e, down=True), _row_max(up_e, down=False)
+
+    def met(res: SumsState) -> bool:
+        lo, up = gap(res)
+        return up - lo <= target * up + atol
+
+    if n >= MODAL_MIN_STATES:
+        res = modal_sums(A, B, C, max_horizon - 1, met)
+        if res is not None and met(res):
+            return res
     decay = math.log(max(rho, 1e-3))
     estimate = max(16, math.ceil(math.log(target * 0.01) / decay))
     L_free = choose_block(n, m, p, estimate)  # independent of max_horizon (see the advice)
@@ -471,7 +489,6 @@ def _run_part(A: np.ndarray, B: np.ndarray, C: np.ndarray, absD: np.ndarray,
         engine = BlockedSums(A, B, C, rho, 1, per_row=(tail == "per_row"))
     L = engine.L
     fallback = L > 1
-    scale = row[:, None] * col[None, :]
     absDs = absD  # |D| of the part in original units (sums are scaled back before comparing)
     nblocks = max(1, math.ceil(min(estimate, max_horizon - 1) / L))
     planned = nblocks
