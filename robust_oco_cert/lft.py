@@ -27,7 +27,14 @@ import numpy as np
 
 from ._validation import as_finite_array, as_matrix, read_only
 from .exceptions import DimensionError, InputError, NotStabilizingError, UnstableSystemError
-from .systems import STABILITY_MARGIN, DiscreteSystem, as_plant, as_system, continuous_time_hint
+from .systems import (
+    STABILITY_MARGIN,
+    DiscreteSystem,
+    as_plant,
+    as_system,
+    continuous_time_hint,
+    eigenvalues,
+)
 
 __all__ = [
     "Estimator",
@@ -62,7 +69,7 @@ def _dominant_eigenvalue(A: np.ndarray) -> complex | None:
     """Eigenvalue of largest modulus if it lies outside ``rho < 1 - STABILITY_MARGIN``."""
     if A.size == 0:
         return None
-    eig = np.linalg.eigvals(A)
+    eig = eigenvalues(A)
     k = int(np.argmax(np.abs(eig)))
     return complex(eig[k]) if abs(eig[k]) >= 1.0 - STABILITY_MARGIN else None
 
@@ -209,7 +216,7 @@ class Estimator:
         )
 
     def __repr__(self) -> str:
-        rho = float(np.max(np.abs(np.linalg.eigvals(self.Ae)))) if self.nstates else 0.0
+        rho = float(np.max(np.abs(eigenvalues(self.Ae)))) if self.nstates else 0.0
         return (
             f"Estimator(ne={self.nstates}, nx={self.nx}, nu={self.nu}, rho(Ae)={rho:.6g})"
         )

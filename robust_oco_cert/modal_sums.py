@@ -159,32 +159,44 @@ def _accurate_sum(terms: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return out, inflate(_U * np.abs(out) + 2.0 * g * g * mag, k + 4)
 
 
-def _residual(A: np.ndarray, Vh: np.ndarray, Vl: np.ndarray, w: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """``R = A V - V diag(w)``, ``V = Vh + Vl`` (complex), and an entrywise bound on its error.
-
-    ``A Vh`` and ``Vh w`` are taken from error-free parts; the small ``Vl`` terms are rounded
-    once and bounded by ``gamma``.
-    """
-    n = A.shape[0]
-    Wl = Vl * w[None, :]
-    AVl = A @ Vl
-    e_small = inflate(float(gamma_n(n + 2)) * (np.abs(A) @ _cabs(Vl)) + CMUL * _cabs(Vl)
-                      * np.abs(w)[None, :], n + 4) + 8.0 * _TINY
+def _residual(A: np.ndarray, V: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``R = A V - V diag(w)`` (complex ``V``, ``w``) from error-free parts, and its error bound."""
     parts = []
     wr, wi = w.real[None, :], w.imag[None, :]
-    Vr, Vi = np.ascontiguousarray(Vh.real), np.ascontiguousarray(Vh.imag)
+    Vr, Vi = np.ascontiguousarray(V.real), np.ascontiguousarray(V.imag)
     # Re(V w) = Vr wr - Vi wi, Im(V w) = Vr wi + Vi wr
-    for Y, (X1, y1, s1), (X2, y2, s2), small in (
-            (Vr, (Vr, wr, -1.0), (Vi, wi, 1.0), (AVl.real, -Wl.real)),
-            (Vi, (Vr, wi, -1.0), (Vi, wr, -1.0), (AVl.imag, -Wl.imag))):
+    for Y, (X1, y1, s1), (X2, y2, s2) in ((Vr, (Vr, wr, -1.0), (Vi, wi, 1.0)),
+                                        (Vi, (Vr, wi, -1.0), (Vi, wr, -1.0))):
         terms, rem = _exact_product(A, Y)
         for X, y, sign in ((X1, y1, s1), (X2, y2, s2)):
             p, e = _two_prod(X, np.broadcast_to(y, X.shape))
             terms += [sign * p, sign * e]
-        total, err = _accurate_sum(terms + list(small))
+        total, err = _accurate_sum(terms)
         parts.append((total, err + rem))
-    return parts[0][0] + 1j * parts[1][0], inflate(parts[0][1] + parts[1][1] + e_small)
+    return parts[0][0] + 1j * parts[1][0], inflate(parts[0][1] + parts[1][1]) + 8.0 * _TINY
+
+
+def _updated_residual(A: np.ndarray, R: np.ndarray, eR: np.ndarray, V: np.ndarray,
+                      Vl: np.ndarray, w: np.ndarray, w_new: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Return the residual of ``(V + Vl, w_new)`` from that of ``(V, w)``, and its error bound.
+
+    ``A (V + Vl) - (V + Vl) w_new = R + A Vl - Vl w_new - V dw``, ``dw = w_new - w`` (computed,
+    within ``u |dw|``); the three small terms are rounded once each.
+    """
+    n = A.shape[0]
+    dw = w_new - w
+    AVl, Wl, Vd = A @ Vl, Vl * w_new[None, :], V * dw[None, :]
+    e_small = inflate(float(gamma_n(n + 2)) * (np.abs(A) @ _cabs(Vl))
+                      + CMUL * (_cabs(Vl) * np.abs(w_new)[None, :]
+                                + _cabs(V) * (2.0 * np.abs(dw))[None, :]), n + 4)
+    out, errs = [], []
+    for part in ("real", "imag"):
+        terms = [getattr(x, part) for x in (R, AVl)] + [-getattr(x, part) for x in (Wl, Vd)]
+        total, err = _accurate_sum(terms)
+        out.append(total)
+        errs.append(err)
+    return out[0] + 1j * out[1], inflate(eR + e_small + errs[0] + errs[1]) + 8.0 * _TINY
 
 
 def _refine(E: np.ndarray, w: np.ndarray, V: np.ndarray, real: np.ndarray,
@@ -319,8 +331,8 @@ class _Modal:
     """Verified modal data of ``(A, B, C)``: nominal weights and the perturbation bound."""
 
     def __init__(self, A: np.ndarray, B: np.ndarray, C: np.ndarray,
-                 w: np.ndarray, V: np.ndarray, Vl: np.ndarray, X: np.ndarray, Y: np.ndarray,
-                 real: np.ndarray, pairs: np.ndarray) -> None:
+                 w: np.ndarray, V: np.ndarray, Vl: np.ndarray, R: np.ndarray, eR: np.ndarray,
+                 X: np.ndarray, Y: np.ndarray, real: np.ndarray, pairs: np.ndarray) -> None:
         n, m = B.shape
         p = C.shape[0]
         # the basis is V + Vl; dB = V^-1 (B - V Bt), dC = C V - Ct, E = V^-1 R, each from an
@@ -338,7 +350,6 @@ class _Modal:
                      n + 4) + 8.0 * _TINY
         Ct = _conjugate_rows(Ct.T, real, pairs).T
         dC[:, pairs + 1] = dC[:, pairs]
-        R, eR = _residual(A, V, Vl, w)
         E = _solve_bound(X, Y, R, eR)
         r = inflate(np.abs(w), 4)
         if not np.all(r < 1.0):
@@ -445,16 +456,17 @@ def modal_sums(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_terms: int,
             return None
         X = np.linalg.inv(V)
         real, pairs = structure
-        R0, _ = _residual(A, V, np.zeros_like(V), w)
+        R0, eR0 = _residual(A, V, w)
         E0 = X @ R0
         Vl = _refine(E0, w, V, real, pairs)
-        w = w + np.diag(E0)  # the eigenvalues' first-order correction, same symmetry
-        w[real] = w[real].real
-        w[pairs + 1] = np.conj(w[pairs])
+        w_new = w + np.diag(E0)  # the eigenvalues' first-order correction, same symmetry
+        w_new[real] = w_new[real].real
+        w_new[pairs + 1] = np.conj(w_new[pairs])
+        R, eR = _updated_residual(A, R0, eR0, V, Vl, w, w_new)
         Y = _inverse_error(V, X, Vl)
         if Y is None:
             return None
-        modal = _Modal(A, B, C, w, V, Vl, X, Y, real, pairs)
+        modal = _Modal(A, B, C, w_new, V, Vl, R, eR, X, Y, real, pairs)
     except (_Decline, np.linalg.LinAlgError):
         return None
     acc = np.zeros((modal.p, modal.m))

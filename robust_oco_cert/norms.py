@@ -54,7 +54,7 @@ from .exceptions import HorizonError, InputError, NumericalError
 from .impulse_sums import BlockedSums, SumsState, choose_block, finite_sums
 from .modal_sums import MODAL_MIN_STATES, modal_sums
 from .rounding import gamma_n
-from .systems import STABILITY_MARGIN, DiscreteSystem, as_system
+from .systems import STABILITY_MARGIN, DiscreteSystem, as_system, eigenvalues
 
 __all__ = ["NormBound", "linf_induced_norm", "DEFAULT_RTOL"]
 
@@ -335,7 +335,7 @@ class _Spectrum:
         for k, comp in enumerate(self.blocks):
             blk = A[np.ix_(comp, comp)]
             self.radii[k] = abs(float(blk[0, 0])) if comp.size == 1 else float(
-                np.max(np.abs(np.linalg.eigvals(blk))))
+                np.max(np.abs(eigenvalues(blk))))
 
     @property
     def rho(self) -> float:

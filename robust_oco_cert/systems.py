@@ -6,6 +6,7 @@ forms (matrices, tuples, python-control and scipy objects) and their checks live
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -71,7 +72,7 @@ def continuous_time_hint(A: Any, name: str = "A") -> str:
     A = np.atleast_2d(np.asarray(A, dtype=float))
     if A.size == 0:
         return ""
-    eig = np.linalg.eigvals(A)
+    eig = eigenvalues(A)
     if not (np.all(eig.real < 0.0) and np.max(np.abs(eig)) >= 1.0 - STABILITY_MARGIN):
         return ""
     return (f"; {name} is Hurwitz (every eigenvalue has negative real part) but not Schur "
@@ -154,7 +155,7 @@ class DiscreteSystem:
         """Raise :class:`UnstableSystemError` unless ``rho(A) < 1 - STABILITY_MARGIN``."""
         if self.nstates == 0:
             return
-        eig = np.linalg.eigvals(self.A)
+        eig = eigenvalues(self.A)
         k = int(np.argmax(np.abs(eig)))
         if abs(eig[k]) >= 1.0 - STABILITY_MARGIN:
             raise UnstableSystemError(
@@ -210,6 +211,36 @@ def _reshape_block(value: Any, name: str, rows: int, cols: int) -> np.ndarray:
     return arr
 
 
+#: Matrices with at least this many rows have their eigenvalues cached by content.
+EIG_CACHE_MIN = 64
+
+_EIG_CACHE: dict[tuple[tuple[int, ...], bytes], np.ndarray] = {}
+
+
+def eigenvalues(A: np.ndarray) -> np.ndarray:
+    """Eigenvalues of the square float matrix ``A`` (read-only array).
+
+    A triangular ``A`` gives its diagonal exactly; a large ``A`` is looked up by content first,
+    since building a loop, checking its stability and bounding its norm meet the same
+    ``A - B K`` several times (the last few matrices are kept).
+    """
+    if not np.any(np.tril(A, -1)) or not np.any(np.triu(A, 1)):
+        out = np.diag(A).copy()
+    elif A.shape[0] < EIG_CACHE_MIN:
+        out = np.linalg.eigvals(A)
+    else:
+        key = (A.shape, hashlib.blake2b(np.ascontiguousarray(A).tobytes(), digest_size=16)
+               .digest())
+        out = _EIG_CACHE.get(key)
+        if out is None:
+            out = np.linalg.eigvals(A)
+            if len(_EIG_CACHE) >= 4:
+                _EIG_CACHE.pop(next(iter(_EIG_CACHE)))
+            _EIG_CACHE[key] = out
+    out.setflags(write=False)
+    return out
+
+
 def spectral_radius(A: np.ndarray) -> float:
     """Spectral radius ``max |eig(A)|`` (0 for an empty matrix).
 
@@ -230,7 +261,7 @@ def spectral_radius(A: np.ndarray) -> float:
     A = A.reshape(1, 1) if A.ndim == 0 else A
     if A.ndim != 2 or A.shape[0] != A.shape[1]:
         raise DimensionError(f"A must be a square matrix; found shape {A.shape}")
-    return float(np.max(np.abs(np.linalg.eigvals(A))))
+    return float(np.max(np.abs(eigenvalues(A))))
 
 
 def as_system(obj: Any, name: str = "system", *, dt: float | bool | None = None) -> DiscreteSystem:

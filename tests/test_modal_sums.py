@@ -95,9 +95,13 @@ def test_residual_bound_holds_exactly() -> None:
     w, V = np.linalg.eig(A)
     real, pairs = ms._conjugate_pairs(w, V)
     X = np.linalg.inv(V)
-    R0, _ = ms._residual(A, V, np.zeros_like(V), w)
+    R0, eR0 = ms._residual(A, V, w)
     Vl = ms._refine(X @ R0, w, V, real, pairs)
-    R, eR = ms._residual(A, V, Vl, w)
+    w_new = w + np.diag(X @ R0)
+    w_new[real] = w_new[real].real
+    w_new[pairs + 1] = np.conj(w_new[pairs])
+    R, eR = ms._updated_residual(A, R0, eR0, V, Vl, w, w_new)
+    w = w_new
     n = A.shape[0]
     Af = _frac(A)
     for part in ("real", "imag"):
