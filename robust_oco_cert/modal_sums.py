@@ -449,6 +449,7 @@ def modal_sums(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_terms: int,
         return None
     try:
         w, V = np.linalg.eig(A)
+        w, V = w.astype(complex), V.astype(complex)  # real when every eigenvalue is
         if not (np.all(np.isfinite(w)) and np.all(np.isfinite(V))):
             return None
         structure = _conjugate_pairs(w, V)

@@ -455,28 +455,64 @@ def _entry_bounds(sums: np.ndarray, tail: np.ndarray, margin: np.ndarray, absD: 
     return lower, upper
 
 
+class _PartGap:
+    """Certified ``(lower, upper)`` of one part's largest row, in the original units."""
+
+    def __init__(self, absD: np.ndarray, scale: np.ndarray, inverse: np.ndarray) -> None:
+        self.absD, self.scale, self.inverse = absD, scale, inverse
+
+    def _scaled(self, res: SumsState) -> tuple[np.ndarray, ...]:
+        return tuple(x[:, self.inverse] * self.scale for x in (res.sums, res.tail, res.margin))
+
+    def __call__(self, res: SumsState) -> tuple[float, float]:
+        lo_e, up_e = _entry_bounds(*self._scaled(res), self.absD)
+        return _row_max(lo_e, down=True), _row_max(up_e, down=False)
+
+    def parts(self, res: SumsState) -> tuple[float, float]:
+        """Largest row sums of the tail and of the margin."""
+        _, t_, m_ = self._scaled(res)
+        return _row_max(t_, down=False), _row_max(m_, down=False)
+
+
 def _run_part(A: np.ndarray, B: np.ndarray, C: np.ndarray, absD: np.ndarray,
               row: np.ndarray, col: np.ndarray, inverse: np.ndarray, rho: float,
               rtol: float | None, max_horizon: int, tail: str, atol: float) -> SumsState:
-    """Double the horizon of one cyclic part until its gap meets the target (or cannot)."""
-    n, m = B.shape
-    p = C.shape[0]
-    target = DEFAULT_RTOL if rtol is None else rtol
-    scale = row[:, None] * col[None, :]
+    """Certified sums of one cyclic part: the modal route if it meets the target, else blocked.
 
-    def gap(res: SumsState) -> tuple[float, float]:
-        sums, t_, m_ = (x[:, inverse] * scale for x in (res.sums, res.tail, res.margin))
-        lo_e, up_e = _entry_bounds(sums, t_, m_, absD)
-        return _row_max(lo_e, down=True), _row_max(up_e, down=False)
+    With ``rtol=None`` the tighter of the two brackets is returned, or the modal one if the
+    blocked powers cannot certify any.
+    """
+    n = B.shape[0]
+    target = DEFAULT_RTOL if rtol is None else rtol
+    gap = _PartGap(absD, row[:, None] * col[None, :], inverse)
+
+    def width(res: SumsState) -> float:
+        lo, up = gap(res)
+        return up - lo
 
     def met(res: SumsState) -> bool:
-        lo, up = gap(res)
-        return up - lo <= target * up + atol
+        return width(res) <= target * gap(res)[1] + atol
 
-    if n >= MODAL_MIN_STATES:
-        res = modal_sums(A, B, C, max_horizon - 1, met)
-        if res is not None and met(res):
-            return res
+    modal = modal_sums(A, B, C, max_horizon - 1, met) if n >= MODAL_MIN_STATES else None
+    if modal is not None and met(modal):
+        return modal
+    try:
+        blocked = _run_blocked(A, B, C, rho, rtol, target, max_horizon, tail, atol, gap)
+    except (NumericalError, HorizonError):
+        if modal is None or rtol is not None:
+            raise
+        return modal  # the best certified bracket there is
+    if modal is None:
+        return blocked
+    return min((modal, blocked), key=width)
+
+
+def _run_blocked(A: np.ndarray, B: np.ndarray, C: np.ndarray, rho: float,
+                 rtol: float | None, target: float, max_horizon: int, tail: str, atol: float,
+                 gap: _PartGap) -> SumsState:
+    """Blocked powers for one part: double the horizon until the gap meets the target."""
+    n, m = B.shape
+    p = C.shape[0]
     decay = math.log(max(rho, 1e-3))
     estimate = max(16, math.ceil(math.log(target * 0.01) / decay))
     L_free = choose_block(n, m, p, estimate)  # independent of max_horizon (see the advice)
@@ -489,7 +525,6 @@ def _run_part(A: np.ndarray, B: np.ndarray, C: np.ndarray, absD: np.ndarray,
         engine = BlockedSums(A, B, C, rho, 1, per_row=(tail == "per_row"))
     L = engine.L
     fallback = L > 1
-    absDs = absD  # |D| of the part in original units (sums are scaled back before comparing)
     nblocks = max(1, math.ceil(min(estimate, max_horizon - 1) / L))
     planned = nblocks
     if fallback:  # probe: a first eighth of the estimated horizon decides on the block length
@@ -499,12 +534,10 @@ def _run_part(A: np.ndarray, B: np.ndarray, C: np.ndarray, absD: np.ndarray,
         if nblocks > 0:
             engine.advance(nblocks)
         res = engine.bounds()
-        sums, t_, m_ = (x[:, inverse] * scale for x in (res.sums, res.tail, res.margin))
-        lo_e, up_e = _entry_bounds(sums, t_, m_, absDs)
-        lo, up = _row_max(lo_e, down=True), _row_max(up_e, down=False)
+        lo, up = gap(res)
         if up - lo <= target * up + atol:
             return res
-        tail_part, margin_part = _row_max(t_, down=False), _row_max(m_, down=False)
+        tail_part, margin_part = gap.parts(res)
         if fallback:
             fallback = False
             # the margin grows about linearly with the horizon; the error bounds of A^L grow

@@ -8,6 +8,7 @@ extended-precision truth of :mod:`robust_oco_cert.selfcheck.truth` for the brack
 from __future__ import annotations
 
 from fractions import Fraction
+from pathlib import Path
 
 import mpmath
 import numpy as np
@@ -15,6 +16,7 @@ import pytest
 
 from robust_oco_cert import linf_induced_norm, norms
 from robust_oco_cert import modal_sums as ms
+from robust_oco_cert.exceptions import NumericalError
 from robust_oco_cert.selfcheck.truth import truth_bracket
 from robust_oco_cert.systems import DiscreteSystem
 
@@ -209,3 +211,22 @@ def test_structural_zeros_stay_zero_on_the_modal_route() -> None:
     nb = linf_induced_norm((G.A, B, G.C, np.array([[0.0, 0.0, 0.25], [0.0, 0.0, 0.0]])))
     assert nb.entrywise_lower[0, 2] == nb.entrywise_upper[0, 2] == 0.25
     assert nb.entrywise_lower[1, 2] == nb.entrywise_upper[1, 2] == 0.0
+
+
+def test_default_returns_the_modal_bracket_when_blocked_powers_cannot_certify(monkeypatch
+                                                                             ) -> None:
+    # 33 rotations with angles within 1e-6 of each other (radii 0.9-0.995) under a random
+    # similarity, cond(V) ~ 1e5 (found by a random search): the modal margin is ~4e-9 of the
+    # norm, above the 1e-9 aimed at, and no Stein inequality verifies for the blocked powers
+    data = np.load(Path(__file__).parent / "data" / "clustered_modes_66.npz")
+    G = DiscreteSystem(data["A"], data["B"], data["C"],
+                       np.zeros((data["C"].shape[0], data["B"].shape[1])))
+    nb = linf_induced_norm(G)
+    assert 1e-9 < nb.achieved_rtol < 1e-7
+    tb = truth_bracket(G, rel_tail=1e-13)
+    assert np.all(nb.entrywise_lower <= tb.hi) and np.all(tb.lo <= nb.entrywise_upper)
+    with pytest.raises(NumericalError):  # an explicit rtol that neither route meets
+        linf_induced_norm(G, rtol=1e-9)
+    monkeypatch.setattr(norms, "MODAL_MIN_STATES", 10**9)
+    with pytest.raises(NumericalError, match="Stein"):  # the blocked powers alone
+        linf_induced_norm(G)
