@@ -46,8 +46,9 @@ __all__ = ["modal_sums", "MODAL_MIN_STATES"]
 #: Systems with fewer states use the blocked-powers engine only.
 MODAL_MIN_STATES = 40
 
-#: Steps summed per batch (one matrix product of ``(BATCH, n) @ (n, p m)``).
-BATCH = 2048
+#: Steps summed per batch (one matrix product of ``(BATCH, n) @ (n, p m)``); the stopping
+#: rule is checked after each.
+BATCH = 512
 
 #: Relative rounding error of one complex multiplication (``sqrt(2) gamma_2 < 3 u``).
 CMUL = 3.0 * UNIT_ROUNDOFF
@@ -414,8 +415,8 @@ class _Modal:
     def batches(self, stop: int):
         """Yield ``sum |g[k]|`` over each batch of ``k < stop`` and the number of terms so far.
 
-        ``w^k`` is computed as ``w^(k mod K) (w^K)^(k div K)``: at most ``k + k / K + 1``
-        complex products, relative error ``<= 1.02 CMUL (k + 1)`` (see :meth:`rounding`).
+        ``w^k`` is computed as ``w^(k mod K) (w^K)^(k div K)``: at most ``k + k / K + 2``
+        complex products (see :meth:`rounding`).
         """
         lam = self.lam
         K = BATCH
