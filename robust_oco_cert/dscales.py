@@ -150,7 +150,7 @@ def best_scale(
     The returned norm is recomputed from ``s`` (never taken from a solver). Where the infimum
     over ``s`` is only approached (``s -> 0`` or ``inf``, e.g. when whole rows of ``N`` vanish),
     ``s`` is finite and its norm within a relative ``1e-12`` of the infimum (or, if the infimum
-    is 0, below ``1e-12`` times the norm at ``s = 1``).
+    is 0, below ``1e-12`` times the smaller of 1 and the norm at ``s = 1``).
     """
     check_options(method, "method", DSCALE_METHODS)
     delta = check_nonnegative(delta, "delta")
@@ -164,7 +164,8 @@ def best_scale(
             gamma = _bisect_gamma(bs, delta, beta)
         # aim just above the infimum: the s interval is then non-empty despite rounding, and
         # bounded when the infimum is not attained (gamma * (1 + 1e-15) could give s = inf)
-        target = gamma * (1 + 1e-12) if gamma > 0 else 1e-12 * scaled_norm(bs, delta, beta, 1.0)
+        target = (gamma * (1 + 1e-12) if gamma > 0
+                  else 1e-12 * min(1.0, scaled_norm(bs, delta, beta, 1.0)))
         s_lo, s_hi = scale_interval(bs, delta, beta, target)
         s = pick_scale(s_lo, s_hi) if s_lo <= s_hi else max(s_lo, np.finfo(float).tiny)
         if not 0 < s < math.inf:  # subnormal data (beta ~ 1e-320) underflow the interval

@@ -36,6 +36,7 @@ from robust_oco_cert import (
     InputError,
     SolverError,
     build_lft,
+    certify,
     lai_seiler,
     linf_induced_norm,
     markov,
@@ -467,6 +468,21 @@ def test_best_scale_when_the_infimum_is_not_attained():
     for m in DSCALE_METHODS:
         s, val = best_scale(block_sums(N0, 1), 1.0, 0.0, method=m)
         assert val == pytest.approx(0.3) and 0 < s < math.inf
+
+
+def test_delta_zero_certifies_every_beta_up_to_the_cap():
+    # delta = 0 and N_{w_hat, u} = 0 (the one-step estimator): the infimum over s is 0 for every
+    # beta, so certify() at any beta below max_beta's cap agrees with it; it used to aim at
+    # 1e-12 times the norm at s = 1, above 1 once beta N_pu > 1e12 (found by the soundness
+    # campaign, flexible structure field#8, beta = 5.06e11)
+    lft = lai_seiler().lft()
+    nb = linf_induced_norm(lft.P11)
+    bs = block_sums(nb.entrywise_upper, 1)
+    for beta in (1.0, 5.06e11, 1e12):
+        for m in ("perron", "bisection"):
+            s, val = best_scale(bs, 0.0, beta, method=m)
+            assert 0 < s < math.inf and val <= 1e-12
+        assert certify(lft, 0.0, beta, norm_bound=nb).certified
 
 
 def test_best_scale_with_subnormal_beta_is_finite():
