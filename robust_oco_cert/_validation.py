@@ -17,7 +17,6 @@ __all__ = [
     "check_positive",
     "check_options",
     "check_count",
-    "read_only",
 ]
 
 
@@ -38,21 +37,30 @@ def as_finite_array(value: Any, name: str, *, ndim: int | None = None) -> np.nda
     """Return ``value`` as a float array, raising if it is non-numeric or not finite.
 
     Complex input is rejected (numpy would silently drop the imaginary part), and so are
-    integers too large for a float (``OverflowError`` in numpy).
+    strings (numpy would read ``"1.0"`` as a number) and integers too large for a float
+    (``OverflowError`` in numpy). A float64 array is returned as is, without a copy.
     """
-    try:
-        if np.iscomplexobj(value):
-            raise InputError(f"{name} must be real; found complex values")
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError, OverflowError) as exc:
-        if isinstance(exc, InputError):
-            raise
-        raise InputError(
-            f"{name} must be a real numeric array; found {type(value).__name__}"
-        ) from exc
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        arr = value  # already real floats: only the shape and finiteness are left to check
+    else:
+        try:
+            if np.iscomplexobj(value):
+                raise InputError(f"{name} must be real; found complex values")
+            raw = np.asarray(value)
+            if raw.dtype.kind in "USVMm":  # text, raw bytes, dates and time spans
+                raise InputError(
+                    f"{name} must be a real numeric array; found {raw.dtype.name} values"
+                )
+            arr = raw.astype(float, copy=False)
+        except (TypeError, ValueError, OverflowError) as exc:
+            if isinstance(exc, InputError):
+                raise
+            raise InputError(
+                f"{name} must be a real numeric array; found {type(value).__name__}"
+            ) from exc
     if ndim is not None and arr.ndim != ndim:
         raise DimensionError(f"{name} must have {ndim} dimensions; found shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise InputError(f"{name} must contain only finite values; found NaN or inf")
     return arr
 
@@ -85,6 +93,8 @@ def as_matrix(
 
 
 def _as_real(value: Any, name: str) -> float:
+    if isinstance(value, str | bytes):  # float("10") would read a string as a number
+        raise InputError(f"{name} must be a real number; found {value!r}")
     try:
         out = float(value)
     except (TypeError, ValueError) as exc:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from fractions import Fraction
 
 import cvxpy
 import numpy as np
@@ -53,8 +54,9 @@ from robust_oco_cert import (
 )
 from robust_oco_cert.certificate import CERTIFIED, NOT_CERTIFIED, Certificate
 from robust_oco_cert.dscales import DEFAULT_STRICTNESS, DSCALE_METHODS, block_sums
-from robust_oco_cert.exceptions import CertificateFormatError
+from robust_oco_cert.exceptions import CertificateFormatError, HorizonError
 from robust_oco_cert.fir import fir_induced_norm, fir_worst_case_input
+from robust_oco_cert.search import BETA_CAP
 
 #: Slack for comparing quantities computed along different floating-point paths.
 FP_RTOL = 1e-12
@@ -676,3 +678,180 @@ def test_huge_input_scaling_certifies_the_closed_form():
     assert rep.certified
     assert rep.beta <= 90 / 17 <= rep.beta_upper
     assert rep.beta == pytest.approx(90 / 17, rel=1e-8)
+
+
+# --------------------------------------------------------------------------------------------
+# edge cases of the search: the pole near the circle, delta = 0, beta = 0 or inf, B = 0
+
+
+def test_pole_near_unit_circle_in_the_closed_loop_is_declined_cleanly():
+    # A - B K = 1 - 1e-7: rtol = 1e-9 needs ~2e8 samples. An explicit rtol is a clean
+    # HorizonError; the default returns the bracket reached at max_horizon, says how wide it is,
+    # and answers from it (here: not certified, delta * ||p <- q|| >= 1 already on the lower side)
+    B, K = 0.1, 0.15
+    with pytest.raises(HorizonError, match="horizon needed"):
+        certify_margin((1 - 1e-7 + B * K, B), K, delta=0.1, rtol=1e-9)
+    rep = certify_margin((1 - 1e-7 + B * K, B), K, delta=0.1)
+    nb = rep.norm_bound
+    assert not rep.certified and nb.rtol is None and nb.achieved_rtol > 1e-3
+    a = Fraction(rep.lft.P.A[0, 0])  # the float A - B K; ||p <- q|| = K B / (1 - a) (closed form)
+    exact = Fraction(K) * Fraction(B) / (1 - a)
+    assert Fraction(nb.entrywise_lower[0, 0]) <= exact <= Fraction(nb.entrywise_upper[0, 0])
+
+
+def test_delta_zero_beta_zero_beta_inf():
+    lft = build_lft((0.9, 0.1), 0.15)
+    c00 = certify(lft, 0.0, 0.0)
+    assert c00.certified and c00.scaled_norm_upper == 0.0 and c00.verify()
+    c_inf = certify(lft, 1.0, math.inf)  # p <- u_oco = I: infinite gain cannot pass
+    assert not c_inf.certified and c_inf.reason and not c_inf.verify()
+    s_inf = small_gain(lft, 0.1, math.inf)
+    assert not s_inf.certified and not s_inf.verify()
+    b0 = max_beta(lft, 0.0)
+    assert b0.status == "certified" and math.isinf(b0.beta_upper) and b0.certificate.verify()
+    with pytest.raises(InputError, match="delta"):
+        max_beta(lft, math.inf)
+
+
+def test_plant_with_B_zero_is_certified_at_the_cap():
+    # u never reaches x: p <- u_oco is the identity D and nothing feeds back, so beta / s -> 0
+    # as s -> inf: every finite beta passes Theorem 2, beta = inf only in the limit. One
+    # certificate cannot cover inf; max_beta certifies the cap BETA_CAP and says why
+    rep = certify_margin((0.9, 0.0), 0.15, delta=0.1)
+    assert rep.status == "certified" and rep.beta == BETA_CAP and rep.beta_upper == math.inf
+    assert "every finite beta passes" in rep.reason and rep.certificate.verify()
+    assert rep.certificate.verify(against=build_lft((0.9, 0.0), 0.15))
+    assert not rep.certificate.verify(against=build_lft((0.9, 0.1), 0.15))
+    for beta in (1.0, 1e6):
+        c = certify(build_lft((0.9, 0.0), 0.15), 0.1, beta)
+        assert c.certified and c.verify()
+
+
+# --------------------------------------------------------------------------------------------
+# forged and tampered certificates
+
+
+def _forged_json(cert: Certificate, **changes) -> str:
+    """A certificate file edited by hand with a recomputed digest (the digest is integrity,
+    not authenticity: anyone can recompute it)."""
+    from robust_oco_cert.certificate import content_digest
+
+    body = cert.to_dict()
+    body.update(changes)
+    body["sha256"] = content_digest(body)
+    return json.dumps(body)
+
+
+@pytest.mark.parametrize("changes", [
+    {"d_scales": (-1e-9, 1.0)},
+    {"d_scales": (1.0, -1.0)},
+    {"d_scales": (0.0, 1.0)},
+    {"d_scales": (math.inf, 1.0)},
+    {"beta": -5.0},
+    {"delta": -100.0},
+    {"beta": 100.0, "d_scales": (-1e-9, 1.0)},
+    {"nu": 2},
+    {"theorem": "theorem3"},
+])
+def test_verify_with_recomputed_norms_rejects_claims_outside_theorem2(changes):
+    # with s < 0 the scaled row sums delta a + beta b / s are negative: nothing may pass
+    forged = dataclasses.replace(_paper_certificate(), **changes)
+    v = forged.verify()
+    assert not v and v.reason
+
+
+def test_a_file_without_P11_and_scaled_down_N_does_not_verify(tmp_path, capsys):
+    from robust_oco_cert.cli import main
+
+    cert = _paper_certificate()
+    text = _forged_json(cert, P11=None, beta=100.0,
+                        N_upper=(np.asarray(cert.N_upper) * 0.01).tolist())
+    forged = Certificate.from_json(text)
+    assert forged.verify(recompute_norms=False)  # the stored numbers are consistent ...
+    v = forged.verify()
+    assert not v and "no P11" in v.reason  # ... but nothing ties them to a system
+    path = tmp_path / "forged.json"
+    path.write_text(text)
+    assert main(["verify", str(path)]) == 1
+    assert "NOT verified" in capsys.readouterr().out
+
+
+def test_from_json_refuses_deep_nesting_and_a_non_integer_nu():
+    with pytest.raises(CertificateFormatError, match="nested"):
+        Certificate.from_json("[" * 100_000 + "]" * 100_000)
+    for nu in (1.7, "1", True, 0):
+        with pytest.raises(CertificateFormatError, match="nu"):
+            Certificate.from_json(_forged_json(_paper_certificate(), nu=nu))
+
+
+# --------------------------------------------------------------------------------------------
+# injected solver failures: an error of ours, or a result that is still true
+
+
+def _broken_solve(mode: str):
+    real = cvxpy.Problem.solve
+
+    def solve(self, *args, **kwargs):
+        if mode == "raise":
+            raise cvxpy.error.SolverError("injected solver crash")
+        if mode in ("infeasible", "unbounded", "solver_error"):
+            self._status = {"infeasible": cvxpy.INFEASIBLE, "unbounded": cvxpy.UNBOUNDED,
+                            "solver_error": cvxpy.SOLVER_ERROR}[mode]
+            return None
+        result = real(self, *args, **kwargs)
+        for v in self.variables():
+            if mode == "none":
+                v.save_value(None)
+            elif v.value is not None:
+                bad = {"nan": np.nan, "negative": -1.0, "huge": 1e12, "tiny": 1e-300,
+                       "inaccurate": None}[mode]
+                v.save_value(np.full(v.shape, bad) if bad is not None else v.value * 1.5)
+        if mode == "inaccurate":
+            self._status = cvxpy.OPTIMAL_INACCURATE
+        return result
+
+    return solve
+
+
+SOLVER_MODES = ["raise", "infeasible", "unbounded", "solver_error", "nan", "negative", "huge",
+                "tiny", "none", "inaccurate"]
+
+
+@pytest.mark.parametrize("mode", SOLVER_MODES)
+@pytest.mark.parametrize("what", ["max_beta", "certify_low", "certify_high", "certify_margin"])
+def test_injected_solver_failure_never_returns_a_false_certificate(what, mode, monkeypatch):
+    lft = build_lft((0.9, 0.1), 0.15)
+    ref = max_beta(lft, 1.0)  # beta certified without any injection, and its bracket top
+    monkeypatch.setattr(cvxpy.Problem, "solve", _broken_solve(mode))
+    try:
+        if what == "max_beta":
+            cert = max_beta(lft, 1.0, method="lp").certificate
+        elif what == "certify_margin":
+            cert = certify_margin((0.9, 0.1), 0.15, delta=1.0, method="lp").certificate
+        else:
+            beta = 0.5 * ref.beta if what == "certify_low" else 10 * ref.beta_upper
+            cert = certify(lft, 1.0, beta, method="lp")
+    except SolverError:
+        return
+    if cert is not None and cert.certified:
+        # whatever the solver said, a certificate that is returned is true
+        assert 0 <= cert.beta <= ref.beta_upper * (1 + 1e-12)
+        assert all(d > 0 for d in cert.d_scales)
+        assert cert.verify()
+
+
+def test_a_solver_returning_a_negative_scale_is_a_solver_error(monkeypatch):
+    # a scale s < 0 would make the scaled row sums negative and "certify" any beta
+    real = cvxpy.Problem.solve
+
+    def broken(self, *args, **kwargs):
+        real(self, *args, **kwargs)
+        for v in self.variables():
+            v.save_value(np.array(-1.0))  # bypasses cvxpy's sign check, like a buggy solver
+
+    monkeypatch.setattr(cvxpy.Problem, "solve", broken)
+    lft = build_lft((0.9, 0.1), 0.15)
+    with pytest.raises(SolverError, match="scale s = -1.0"):
+        certify(lft, 1.0, 100.0, method="lp")
+    with pytest.raises(SolverError, match="variables are nonnegative"):
+        max_beta(lft, 1.0, method="lp")

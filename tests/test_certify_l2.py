@@ -3,6 +3,7 @@
 import json
 import math
 
+import cvxpy as cp
 import numpy as np
 import pytest
 
@@ -92,3 +93,33 @@ def test_cli_saves_and_verifies_an_l2_certificate(tmp_path, capsys):
     capsys.readouterr()
     assert main(["verify", str(path), "--example", "lai-seiler"]) == 0
     assert "the KYP LMI holds" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------------------------
+# the l2 path of certify_margin: the solver goes to the SDP, an unstable true loop is "not
+# certified" as in l-inf, and no unproven bracket top is reported
+
+
+@pytest.mark.skipif("SCS" not in cp.installed_solvers(), reason="needs SCS (the test extra)")
+def test_l2_passes_the_solver_on(capsys):
+    rep = certify_margin((0.9, 0.1), 0.15, delta=100.0, norm="l2", solver="scs")
+    assert rep.result.solver == "SCS"
+    assert main(["certify", "--example", "lai-seiler", "--norm", "l2", "--method", "lp"]) == 2
+    assert "method" in capsys.readouterr().err
+
+
+def test_l2_unstable_true_loop_is_not_certified_like_linf():
+    ex = lai_seiler("unit")
+    for norm in ("linf", "l2"):
+        rep = certify_margin(ex.plant, ex.K, uncertainty=ex.Delta, norm=norm)
+        assert not rep.certified and rep.known_delta is None
+        assert "does not stabilise the true plant" in rep.reason
+
+
+def test_l2_report_has_no_unproven_bracket_top():
+    ex = lai_seiler()
+    rep = certify_margin(ex.plant, ex.K, delta=5.3, norm="l2")
+    assert rep.certified and math.isnan(rep.beta_upper) and rep.to_dict()["beta_upper"] is None
+    assert rep.result.beta_infeasible >= rep.beta  # the SDP's claim, still reported as such
+    text = str(rep)
+    assert "top of bracket" not in text and "no proven bracket top" in text

@@ -11,13 +11,20 @@ import importlib
 import json
 import shutil
 import subprocess
+import sys
+import zipfile
+from pathlib import Path
+from typing import Any
 
+import cvxpy
 import numpy as np
 import pytest
 from scipy.signal import tf2ss
 
-from robust_oco_cert.certificate import Certificate
+from robust_oco_cert import build_lft, max_beta
+from robust_oco_cert.certificate import Certificate, content_digest
 from robust_oco_cert.cli import load_system_file, main
+from robust_oco_cert.exceptions import CertificateFormatError, RobustOCOError
 
 #: The paper's example (Section V): A, B, K of the ``output`` realization and F(z).
 PAPER = {"A": [[0.9]], "B": [[0.1]], "K": [[0.15]]}
@@ -355,3 +362,336 @@ def test_system_file_with_an_lti_baseline(capsys, tmp_path):
     other.write_text(json.dumps({"A": [[0.95]], "B": [[0.1]], "K": [[0.15]], "delta": 2.0}))
     code, out, _ = _run(capsys, "verify", str(cert), "--system", str(other))
     assert code == 1 and "NOT verified" in out
+
+
+# --------------------------------------------------------------------------------------------
+# hostile input: system files, options, command lines and certificate files
+
+VALID_SYSTEM = {"A": [[0.9]], "B": [[0.1]], "K": [[0.15]], "delta": 1.0}
+
+
+def _json_file(tmp: Path, name: str, content: Any, *, raw: bool = False) -> Path:
+    path = tmp / name
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        path.write_text(content if raw else json.dumps(content))
+    return path
+
+
+def _npz_file(tmp: Path, name: str, **arrays: Any) -> Path:
+    path = tmp / name
+    with open(path, "wb") as fh:
+        np.savez(fh, **arrays)
+    return path
+
+
+def _with(**changes: Any) -> dict[str, Any]:
+    out = dict(VALID_SYSTEM)
+    for k, v in changes.items():
+        if v is _DROP:
+            out.pop(k)
+        else:
+            out[k] = v
+    return out
+
+
+_DROP = object()
+
+#: Hostile ``--system`` JSON files: (id, content, raw text?).
+HOSTILE_JSON: list[tuple[str, Any, bool]] = [
+    ("not-json", "{A: [[0.9]]", True),
+    ("empty-file", "", True),
+    ("json-list", [1, 2, 3], False),
+    ("json-null", None, False),
+    ("json-string", "A", False),
+    ("binary", b"\x89PNG\r\n\x1a\n\x00\xff\xfe", False),
+    ("utf16", '{"A": 1}'.encode("utf-16"), False),
+    ("deep-nesting", "[" * 100_000 + "]" * 100_000, True),
+    ("deep-nesting-in-A", '{"A": ' + "[" * 50_000 + "]" * 50_000 + ', "B": 1, "K": 1, '
+                          '"delta": 1}', True),
+    ("missing-A", _with(A=_DROP), False),
+    ("missing-delta-and-Delta", _with(delta=_DROP), False),
+    ("unknown-key", _with(evil="rm -rf /"), False),
+    ("A-string", _with(A="[[0.9]]"), False),
+    ("A-dict", _with(A={"x": 1}), False),
+    ("A-ragged", _with(A=[[0.9, 0.1], [0.2]]), False),
+    ("A-bool", _with(A=[[True]]), False),
+    ("A-null", _with(A=None), False),
+    ("A-NaN-literal", '{"A": [[NaN]], "B": [[0.1]], "K": [[0.15]], "delta": 1}', True),
+    ("A-Infinity-literal", '{"A": [[Infinity]], "B": [[0.1]], "K": [[0.15]], "delta": 1}', True),
+    ("A-1e400", '{"A": [[1e400]], "B": [[0.1]], "K": [[0.15]], "delta": 1}', True),
+    ("A-huge-int", '{"A": [[' + "9" * 500 + ']], "B": [[0.1]], "K": [[0.15]], "delta": 1}',
+     True),
+    ("A-unstable-K-not-stabilising", _with(A=[[2.0]], K=[[0.0]]), False),
+    ("A-not-square", _with(A=[[0.9, 0.1]]), False),
+    ("B-wrong-rows", _with(B=[[0.1], [0.2]]), False),
+    ("K-wrong-shape", _with(K=[[0.1, 0.2]]), False),
+    ("delta-negative", _with(delta=-1.0), False),
+    ("delta-string", _with(delta="1.0"), False),
+    ("delta-list", _with(delta=[1.0, 2.0]), False),
+    ("delta-NaN", '{"A": [[0.9]], "B": [[0.1]], "K": [[0.15]], "delta": NaN}', True),
+    ("delta-inf", '{"A": [[0.9]], "B": [[0.1]], "K": [[0.15]], "delta": Infinity}', True),
+    ("method-unknown", _with(method="simplex"), False),
+    ("method-list", _with(method=["lp", "perron"]), False),
+    ("method-dict", _with(method={"x": 1}), False),
+    ("Delta-partial", _with(delta=_DROP, Delta_A=[[0.5]]), False),
+    ("Delta-unstable", _with(delta=_DROP, Delta_A=[[1.5]], Delta_B=[[1.0]], Delta_C=[[1.0]],
+                             Delta_D=[[0.0]]), False),
+    ("Delta-wrong-dims", _with(delta=_DROP, Delta_A=[[0.5]], Delta_B=[[1.0, 1.0]],
+                               Delta_C=[[1.0]], Delta_D=[[0.0]]), False),
+]
+
+
+def _run_cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse exits by itself on a bad command line
+        code = int(exc.code) if exc.code is not None else 0
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _assert_clean_error(code: int, err: str, *, expect: int = 2) -> None:
+    assert code == expect, err
+    assert "Traceback" not in err
+    assert "internal error" not in err, f"a foreign exception reached the CLI: {err}"
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("robust-oco-cert: error:"), err
+
+
+@pytest.mark.parametrize("name, content, raw", HOSTILE_JSON, ids=[h[0] for h in HOSTILE_JSON])
+def test_cli_certify_hostile_json(name, content, raw, tmp_path, capsys):
+    path = _json_file(tmp_path, "system.json", content, raw=raw)
+    code, out, err = _run_cli(["certify", "--system", str(path)], capsys)
+    _assert_clean_error(code, err)
+
+
+def _hostile_npz(tmp: Path, name: str) -> Path:
+    ok = {k: np.asarray(v, dtype=float) for k, v in VALID_SYSTEM.items()}
+    if name == "object-array":
+        return _npz_file(tmp, "s.npz", **{**ok, "A": np.array([[0.9]], dtype=object)})
+    if name == "pickled-object":
+        return _npz_file(tmp, "s.npz", **{**ok, "A": np.array([{"x": 1}], dtype=object)})
+    if name == "string-array":
+        return _npz_file(tmp, "s.npz", **{**ok, "A": np.array([["0.9"]])})
+    if name == "bool-array":
+        return _npz_file(tmp, "s.npz", **{**ok, "A": np.array([[True]])})
+    if name == "complex-array":
+        return _npz_file(tmp, "s.npz", **{**ok, "A": np.array([[0.9 + 1j]])})
+    if name == "datetime-array":
+        return _npz_file(tmp, "s.npz", **{**ok, "A": np.array(["2020-01-01"],
+                                                              dtype="datetime64[D]")})
+    if name == "structured-array":
+        return _npz_file(tmp, "s.npz", **{**ok, "A": np.zeros(1, dtype=[("a", float)])})
+    if name == "nan-array":
+        return _npz_file(tmp, "s.npz", **{**ok, "A": np.array([[np.nan]])})
+    if name == "wrong-key":
+        return _npz_file(tmp, "s.npz", **{**ok, "evil": np.zeros(1)})
+    if name == "missing-key":
+        return _npz_file(tmp, "s.npz", **{k: v for k, v in ok.items() if k != "K"})
+    if name == "delta-array":
+        return _npz_file(tmp, "s.npz", **{**ok, "delta": np.ones(3)})
+    if name == "method-bytes":
+        return _npz_file(tmp, "s.npz", **{**ok, "method": np.array([b"lp"])})
+    if name == "npy-renamed":
+        path = tmp / "s.npz"
+        with open(path, "wb") as fh:
+            np.save(fh, np.eye(2))
+        return path
+    if name == "garbage-zip":
+        path = tmp / "s.npz"
+        with zipfile.ZipFile(path, "w") as zf:
+            zf.writestr("A.npy", b"not an npy file at all")
+        return path
+    if name == "truncated":
+        path = _npz_file(tmp, "s.npz", **ok)
+        path.write_bytes(path.read_bytes()[:40])
+        return path
+    if name == "empty-file":
+        path = tmp / "s.npz"
+        path.write_bytes(b"")
+        return path
+    if name == "directory":
+        path = tmp / "dir.npz"
+        path.mkdir()
+        return path
+    raise AssertionError(name)
+
+
+HOSTILE_NPZ = ["object-array", "pickled-object", "string-array", "bool-array", "complex-array",
+               "datetime-array", "structured-array", "nan-array", "wrong-key", "missing-key",
+               "delta-array", "method-bytes", "npy-renamed", "garbage-zip", "truncated",
+               "empty-file", "directory"]
+
+
+@pytest.mark.parametrize("name", HOSTILE_NPZ)
+def test_cli_certify_hostile_npz(name, tmp_path, capsys):
+    path = _hostile_npz(tmp_path, name)
+    code, out, err = _run_cli(["certify", "--system", str(path)], capsys)
+    _assert_clean_error(code, err)
+
+
+def test_npz_object_arrays_are_never_unpickled(tmp_path, monkeypatch):
+    # allow_pickle=False: loading must refuse object arrays before anything is unpickled
+    import pickle
+
+    calls = []
+    monkeypatch.setattr(pickle, "loads", lambda *a, **k: calls.append(a) or None)
+    path = _hostile_npz(tmp_path, "pickled-object")
+    with pytest.raises(CertificateFormatError):
+        load_system_file(path)
+    assert not calls
+
+
+@pytest.mark.parametrize("argv_tail", [
+    ["--delta", "nan"], ["--delta", "-1"], ["--delta", "inf"], ["--delta", "abc"],
+    ["--delta", "1e999"], ["--rtol", "nan"], ["--rtol", "0"], ["--rtol", "2"],
+    ["--rtol", "-1e-9"], ["--rtol", "abc"], ["--method", "simplex"], ["--realization", "x"],
+    ["--bogus"],
+], ids=lambda a: " ".join(a))
+def test_cli_certify_hostile_options(argv_tail, capsys):
+    code, out, err = _run_cli(["certify", "--example", "lai-seiler", *argv_tail], capsys)
+    _assert_clean_error(code, err)
+
+
+@pytest.mark.parametrize("argv", [
+    [], ["nonsense"], ["certify"], ["certify", "--system"], ["verify"],
+    ["certify", "--example", "lai-seiler", "--system", "x.json"],
+    ["certify", "--system", "/nonexistent/system.json"],
+    ["certify", "--system", "system.txt"],
+    ["verify", "/nonexistent/cert.json"],
+    ["reproduce"],
+], ids=lambda a: " ".join(a) or "no-arguments")
+def test_cli_bad_command_lines(argv, capsys):
+    code, out, err = _run_cli(argv, capsys)
+    _assert_clean_error(code, err)
+
+
+#: A genuine certificate of the paper's example (delta = 1).
+CERT = max_beta(build_lft((0.9, 0.1), 0.15), 1.0).certificate
+
+
+def _cert_body(**changes: Any) -> dict[str, Any]:
+    body = CERT.to_dict()
+    body.update(changes)
+    return body
+
+
+#: Hostile certificate files: (id, text, expected exit code). 2 = refused as malformed,
+#: 1 = parsed but NOT verified, 12 = either (the field is checked by from_json or by verify).
+#: Forged files carry a recomputed digest (the digest is only an integrity check), so they
+#: reach the field checks and verify().
+def _forged(**changes: Any) -> str:
+    body = _cert_body(**changes)
+    body["sha256"] = content_digest(body)
+    return json.dumps(body)
+
+
+HOSTILE_CERTS: list[tuple[str, str, int]] = [
+    ("not-json", "{", 2),
+    ("json-list", "[]", 2),
+    ("deep-nesting", "[" * 100_000 + "]" * 100_000, 2),
+    ("wrong-format", json.dumps({"format": "something/else"}), 2),
+    ("stale-digest", json.dumps(_cert_body(beta=1000.0) | {"sha256": CERT.to_dict().get(
+        "sha256", "0" * 64)}), 2),
+    ("no-digest", json.dumps(_cert_body(beta=1000.0)), 2),
+    ("forged-beta", _forged(beta=1000.0), 1),
+    ("forged-beta-and-N", _forged(beta=1000.0, N_upper=(np.asarray(CERT.N_upper) * 1e-4
+                                                        ).tolist()), 1),
+    ("forged-no-P11", _forged(P11=None, beta=1000.0,
+                              N_upper=(np.asarray(CERT.N_upper) * 1e-4).tolist()), 1),
+    ("forged-negative-scale", _forged(d_scales=[-1e-9, 1.0], beta=1000.0), 12),
+    ("forged-zero-scale", _forged(d_scales=[0.0, 1.0]), 12),
+    ("forged-negative-beta", _forged(beta=-1.0), 12),
+    ("forged-negative-delta", _forged(delta=-1.0), 12),
+    ("forged-nu", _forged(nu=5), 12),
+    ("forged-nu-float", _forged(nu=1.7), 12),
+    ("forged-N-shape", _forged(N_upper=[[1.0]]), 12),
+    ("forged-N-negative", _forged(N_upper=(-np.asarray(CERT.N_upper)).tolist()), 12),
+    ("forged-N-nan", _forged(N_upper=[[None, None], [None, None]]), 12),
+    ("forged-theorem", _forged(theorem="theorem3"), 12),
+    ("forged-status", _forged(status="certified!"), 12),
+    ("forged-P11-unstable", _forged(P11={"A": [[1.5, 0.0], [0.0, 0.0]], "B": [[1.0, 1.0],
+                                         [0.0, 0.0]], "C": [[1.0, 0.0], [0.0, 1.0]],
+                                         "D": [[0.0, 1.0], [0.0, 0.0]]}), 12),
+    ("forged-P11-shape", _forged(P11={"A": [[0.5]], "B": [[1.0]], "C": [[1.0]],
+                                      "D": [[0.0]]}), 12),
+    ("forged-P11-string", _forged(P11="x"), 12),
+    ("forged-rtol", _forged(norm_rtol=5.0), 12),
+    ("forged-strictness", _forged(strictness="abc"), 12),
+    ("forged-d-scales-short", _forged(d_scales=[1.0]), 12),
+]
+
+
+@pytest.mark.parametrize("name, text, expect", HOSTILE_CERTS, ids=[h[0] for h in HOSTILE_CERTS])
+def test_cli_verify_hostile_certificates(name, text, expect, tmp_path, capsys):
+    path = tmp_path / "cert.json"
+    path.write_text(text)
+    code, out, err = _run_cli(["verify", str(path)], capsys)
+    if expect == 1 or (expect == 12 and code == 1):
+        assert code == 1 and "NOT verified" in out and not err, (code, out, err)
+    else:
+        _assert_clean_error(code, err)
+    # the library says the same: never a verified certificate (a refusal may also be an error
+    # of ours, e.g. an unstable P11 has no norm to recompute)
+    try:
+        assert not Certificate.from_json(text).verify()
+    except RobustOCOError as exc:
+        assert str(exc).strip()
+
+
+def test_cli_genuine_certificate_round_trip(tmp_path, capsys):
+    out_file = tmp_path / "cert.json"
+    code, out, err = _run_cli(["certify", "--example", "lai-seiler", "--out", str(out_file)],
+                              capsys)
+    assert code == 0 and not err
+    code, out, err = _run_cli(["verify", str(out_file)], capsys)
+    assert code == 0 and out.startswith("verified")
+
+
+def test_cli_unwritable_outputs(tmp_path, capsys):
+    code, out, err = _run_cli(["certify", "--example", "lai-seiler", "--out",
+                               str(tmp_path / "missing-dir" / "c.json")], capsys)
+    _assert_clean_error(code, err)
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    code, out, err = _run_cli(["reproduce", "--out", str(blocker / "sub"), "--quiet"], capsys)
+    _assert_clean_error(code, err)
+
+
+def test_cli_solver_failure_is_a_clean_error(monkeypatch, capsys):
+    def fail(self, *args, **kwargs):
+        raise cvxpy.error.SolverError("injected failure")
+
+    monkeypatch.setattr(cvxpy.Problem, "solve", fail)
+    code, out, err = _run_cli(["certify", "--example", "lai-seiler", "--method", "lp"], capsys)
+    _assert_clean_error(code, err)
+    assert "solver" in err.lower()
+
+
+@pytest.mark.parametrize("argv", [
+    ["certify", "--system", "/nonexistent.json"],
+    ["verify", "-"],
+    ["certify", "--example", "lai-seiler", "--delta", "nan"],
+])
+def test_cli_subprocess_never_prints_a_traceback(argv):
+    proc = subprocess.run([sys.executable, "-m", "robust_oco_cert", *argv],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and "Traceback" not in proc.stdout
+
+
+@pytest.mark.parametrize("name, content", [
+    ("s.npz", b""),
+    ("s.npz", b"PK\x03\x04" + b"\x00" * 30),
+    ("s.json", ("[" * 100_000 + "]" * 100_000).encode()),
+])
+def test_broken_system_files_are_format_errors_not_internal_errors(name, content, tmp_path, capsys):
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(CertificateFormatError):
+        load_system_file(path)
+    assert main(["certify", "--system", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "internal error" not in err and "Traceback" not in err

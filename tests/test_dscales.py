@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 
 import control
+import cvxpy
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
@@ -53,6 +54,7 @@ from robust_oco_cert.dscales import (
 )
 from robust_oco_cert.exceptions import NumericalError
 from robust_oco_cert.search import BETA_CAP
+from robust_oco_cert.selfcheck import theorem2_beta
 
 #: Agreement of the three methods (the issue's requirement).
 AGREE_RTOL = 1e-8
@@ -586,3 +588,78 @@ def test_unverifiable_method_answer_raises(monkeypatch):
     monkeypatch.setattr(ds, "perron_beta", lambda *a: 10.0)
     with pytest.raises(NumericalError, match="method 'perron' returned beta = 10.0"):
         largest_beta_from_sums(bs, 1.0, method="perron")
+
+
+# --------------------------------------------------------------------------------------------
+# degenerate Perron matrices and a solver that misbehaves
+
+
+def _patterns(shape: tuple[int, int]):
+    rng = np.random.default_rng(0)
+    base = rng.uniform(0.1, 1.0, shape)
+    n = shape[0] * shape[1]
+    for mask in range(2**n):
+        bits = np.array([(mask >> k) & 1 for k in range(n)], dtype=bool).reshape(shape)
+        yield np.where(bits, base, 0.0)
+
+
+@pytest.mark.parametrize("shape, nu", [((2, 2), 1), ((3, 4), 2)])
+def test_reducible_perron_matrices_all_zero_patterns(shape, nu):
+    # zero rows/columns make the 2x2 Perron matrices reducible (the optimum is only
+    # approached): every method must still agree with the independent closed form, and the
+    # (beta, s) it returns must pass the scaled test exactly
+    eps = 1e-9
+    for N in _patterns(shape) if shape == (2, 2) else list(_patterns(shape))[::37]:
+        bs = block_sums(N, nu)
+        for delta in (0.0, 0.5 / max(float(bs.a1.max(initial=0.0)), 1.0)):
+            truth = theorem2_beta(N, nu, delta, eps)
+            for method in DSCALE_METHODS:
+                try:
+                    beta, s, reason = largest_beta_from_sums(bs, delta, method=method,
+                                                             strictness=eps)
+                except SolverError as exc:
+                    assert method == "lp", (N, exc)
+                    continue
+                if math.isnan(truth) or math.isinf(truth):
+                    assert (math.isnan(beta) and math.isnan(truth)) or (
+                        math.isinf(beta) and math.isinf(truth)), (N, delta, method, beta)
+                    continue
+                assert math.isclose(beta, truth, rel_tol=1e-6), (N, delta, method, beta, truth)
+                rows = np.concatenate([delta * bs.a1 + beta * bs.b1 / s,
+                                       delta * bs.a2 * s + beta * bs.b2])
+                assert rows.max() <= (1 - eps) * (1 + 1e-12), (N, delta, method)
+
+
+def test_gp_scale_stays_finite_when_the_best_scale_is_only_approached():
+    # source: N_upper of a lightly damped campaign case at delta = 0, where the best scale is
+    # only approached (s -> inf): the geometric program keeps s in [1e-100, 1e100] and agrees
+    # with the Perron closed form
+    N = np.array([[53.162806889649424, 54.162806889649424],
+                  [0.9034511444216334, 5.910326913868498e-07],
+                  [0.2811375133425051, 5.91032690554004e-07]])
+    bs = block_sums(N, 1)
+    for beta in (564356.5307644221, 1e5, 1e3):
+        s, val = best_scale(bs, 0.0, beta, method="lp")
+        ref_s, ref = best_scale(bs, 0.0, beta, method="perron")
+        assert 0 < s < math.inf and val == pytest.approx(ref, rel=1e-6)
+
+
+def test_a_negative_scale_behind_the_solver_guard_never_certifies(monkeypatch):
+    from robust_oco_cert import certify, dscales
+
+    monkeypatch.setattr(dscales, "_gp_scale", lambda *args: -1.0)
+    c = certify(build_lft((0.9, 0.1), 0.15), 1.0, 100.0, method="lp")
+    assert not c.certified and not c.verify()
+
+
+@pytest.mark.skipif("OSQP" not in cvxpy.installed_solvers(), reason="needs OSQP")
+def test_a_solver_that_cannot_solve_the_gp_is_named_as_such():
+    # OSQP is installed but cannot solve a geometric program: cvxpy's "not installed" would
+    # mislead, the error says which problem class it cannot solve
+    from robust_oco_cert import certify
+
+    with pytest.raises(SolverError, match="installed but cannot solve this problem "
+                                          r"class \(a geometric program") as info:
+        certify(build_lft((0.9, 0.1), 0.15), 1.0, 1.0, method="lp", solver="OSQP")
+    assert "not installed" not in str(info.value)
+    assert isinstance(info.value.__cause__, cvxpy.error.SolverError)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
+import cvxpy as cp
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -14,7 +16,13 @@ from scipy.optimize import minimize_scalar
 from scipy.signal import cont2discrete
 
 from robust_oco_cert import build_lft, lai_seiler, max_beta
-from robust_oco_cert.exceptions import DimensionError, InputError, UnstableSystemError
+from robust_oco_cert.exceptions import (
+    DimensionError,
+    InputError,
+    NumericalError,
+    SolverError,
+    UnstableSystemError,
+)
 from robust_oco_cert.fir import fir_ltv_l2_bound
 from robust_oco_cert.hinf import control_hinf_norm, frequency_response_sigma, hinf_norm
 from robust_oco_cert.kyp import HINF_AGREEMENT_RTOL
@@ -551,3 +559,97 @@ def test_l2_certificates_are_thread_safe():
     with ThreadPoolExecutor(3) as ex:
         threaded = list(ex.map(lambda d: lmi_beta_search(lft, d).beta, deltas))
     assert threaded == pytest.approx(serial, rel=1e-6)
+
+
+# --------------------------------------------------------------------------------------------
+# a failing SDP solver is our SolverError, never "not certified"; an infeasible status stays
+# "no certificate here", and a "not certified" states only what hinf_norm proves
+
+
+def _crashing_solve(self, *args, **kwargs):
+    raise cp.error.SolverError("injected SDP crash")
+
+
+def _l2_calls():
+    lft = build_lft((0.9, 0.1), 0.15)
+    return (lambda: lmi_beta_search(lft, 5.3),
+            lambda: scaled_norm_l2(lft, 5.3, 0.5, rtol=1e-3))
+
+
+def test_l2_solver_crash_is_our_error_not_not_certified(monkeypatch):
+    calls = _l2_calls()
+    monkeypatch.setattr(cp.Problem, "solve", _crashing_solve)
+    for call in calls:
+        with pytest.raises(SolverError, match="CLARABEL.*solver=") as info:
+            call()
+        assert isinstance(info.value.__cause__, cp.error.SolverError)
+
+
+@pytest.mark.parametrize("status", [cp.SOLVER_ERROR, cp.USER_LIMIT, cp.UNBOUNDED, cp.INFEASIBLE])
+def test_l2_unusable_or_false_status_is_our_error(status, monkeypatch):
+    calls = _l2_calls()
+
+    def fake(self, *args, **kwargs):
+        self._status = status
+
+    monkeypatch.setattr(cp.Problem, "solve", fake)
+    monkeypatch.setattr(cp.Problem, "status", property(lambda self: self._status))
+    for call in calls:  # INFEASIBLE: delta ||P_pq||_inf = 0.69 < 1 is certified, D = I works
+        with pytest.raises(SolverError, match="solver="):
+            call()
+
+
+def test_genuine_l2_not_certified_states_what_is_proven():
+    ex = lai_seiler("scaled")  # delta ||P_pq||_inf = 1.446 >= 1
+    cert = lmi_beta_search(ex.lft(), hinf_norm(ex.Delta).upper)
+    assert not cert.certified and "certified lower bound" in cert.reason
+    assert "1.44625" in cert.reason
+
+
+# the certified hinf_norm bracket of the scaled system must have its lower end below the gamma
+# the LMI check passed; a contradiction is a NumericalError, not a returned bracket
+def test_scaled_norm_l2_checks_the_independent_bracket(monkeypatch):
+    from robust_oco_cert import kyp as l2cert
+    lft = build_lft((0.9, 0.1), 0.15)
+    sn = scaled_norm_l2(lft, 5.3, 0.5, rtol=1e-3)
+    assert sn.scaled_hinf.lower < sn.gamma and sn.independent_agree
+    real = l2cert._hinf_loose
+
+    def contradicting(S):  # as if the LMI check had passed a system of norm 1.5 gamma
+        hb = real(S)
+        return dataclasses.replace(hb, lower=1.5 * hb.lower, upper=1.5 * hb.upper)
+
+    monkeypatch.setattr(l2cert, "_hinf_loose", contradicting)
+    with pytest.raises(NumericalError, match="hinf_norm finds"):
+        scaled_norm_l2(lft, 5.3, 0.5, rtol=1e-3)
+
+
+# --------------------------------------------------------------------------------------------
+# the structured l-inf LP: any status but optimal, a negative or NaN optimum is a SolverError
+
+
+@pytest.mark.parametrize("status, value", [(cp.INFEASIBLE, None), (cp.OPTIMAL, -1.0)])
+def test_structured_lp_status_other_than_optimal_is_a_solver_error(monkeypatch, status, value):
+    def broken(self, *args, **kwargs):
+        self._status = status
+        if value is not None:
+            for v in self.variables():
+                v.save_value(np.full(v.shape, value))
+
+    monkeypatch.setattr(cp.Problem, "solve", broken)
+    monkeypatch.setattr(cp.Problem, "status", property(lambda self: self._status))
+    N = np.array([[0.1, 1.0], [1.0, 0.0]])
+    with pytest.raises(SolverError, match="use method='perron'"):
+        structured_beta(N, [[0], [1]], [[0], [1]], [1.0], method="lp")
+
+
+def test_structured_lp_solver_name_is_checked_and_passed_on():
+    N = np.array([[0.1, 1.0], [1.0, 0.0]])
+    with pytest.raises(InputError, match="not installed"):
+        structured_beta(N, [[0], [1]], [[0], [1]], [1.0], method="lp", solver="NOPE")
+    with pytest.raises(InputError, match="solver must be"):
+        structured_beta(N, [[0], [1]], [[0], [1]], [1.0], solver=3)
+    lft = build_lft((0.9, 0.1), 0.15)
+    r = max_beta(lft, 7.33, blocks=[1], method="lp", solver="clarabel")
+    assert r.status == "certified" and r.certificate.verify()
+    assert r.beta == pytest.approx(max_beta(lft, 7.33, blocks=[1]).beta, rel=1e-8)

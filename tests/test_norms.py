@@ -10,6 +10,7 @@ an mpmath computation, or the extended-precision long-horizon sum of
 from __future__ import annotations
 
 import json
+import math
 import re
 from fractions import Fraction
 
@@ -36,6 +37,7 @@ from reference_cases import (
 
 from robust_oco_cert import (
     DimensionError,
+    DiscreteSystem,
     InputError,
     UnstableSystemError,
     as_system,
@@ -46,6 +48,7 @@ from robust_oco_cert import (
 from robust_oco_cert.exceptions import ContinuousTimeError, HorizonError, NumericalError
 from robust_oco_cert.norms import NormBound
 from robust_oco_cert.rounding import UNIT_ROUNDOFF
+from robust_oco_cert.selfcheck import truth_bracket
 
 #: Default relative gap asked of the certificate.
 RTOL = 1e-9
@@ -698,3 +701,78 @@ def test_property_structured_bracket_contains_truth(system: tuple[np.ndarray, ..
     nb = linf_induced_norm(system)
     assert np.all(nb.entrywise_lower <= truth.hi) and np.all(truth.lo <= nb.entrywise_upper)
     assert nb.lower <= truth.norm_hi and truth.norm_lo <= nb.upper
+
+
+# --------------------------------------------------------------------------------------------
+# numerical edge cases: poles near the unit circle, defective A, D-only systems
+
+
+@pytest.mark.parametrize("eps", [1e-6, 1e-7, 1e-9])
+def test_pole_near_unit_circle_stops_at_max_horizon_and_says_what_is_needed(eps):
+    # the work is bounded by max_horizon (a parameter), not by a clock: the error says where it
+    # stopped and which horizon rtol needs
+    rho, max_horizon = 1.0 - eps, 2**12
+    with pytest.raises(HorizonError, match=r"horizon needed is about (\d+)") as info:
+        linf_induced_norm(([[rho]], [[1.0]], [[1.0]], [[0.0]]), rtol=1e-9,
+                          max_horizon=max_horizon)
+    message = str(info.value)
+    reached = int(re.search(r"at the largest horizon (\d+)", message).group(1))
+    assert reached <= max_horizon and "max_horizon" in message
+    needed = int(re.search(r"horizon needed is about (\d+)", message).group(1))
+    # the tail of rho^k / (1 - rho) drops below rtol after log(rtol) / log(rho) samples
+    ideal = math.log(1e-9) / math.log(rho)
+    assert 0.5 * ideal <= needed <= 4 * ideal
+
+
+@pytest.mark.slow
+def test_pole_1e6_from_the_unit_circle_is_certified_when_the_horizon_allows():
+    # source: closed form |cb| / (1 - |a|) = 1e6 (geometric series)
+    nb = linf_induced_norm(([[1 - 1e-6]], [[1.0]], [[1.0]], [[0.0]]), rtol=1e-3,
+                           max_horizon=2**25)
+    exact = 1.0 / float(np.float64(1.0) - np.float64(1 - 1e-6))
+    assert nb.lower <= exact <= nb.upper
+
+
+@pytest.mark.parametrize("rho", [1.0, 1.0 - 1e-13, -1.0, 1.5])
+def test_marginally_stable_is_unstable_error(rho):
+    with pytest.raises(UnstableSystemError, match="not stable"):
+        linf_induced_norm(([[rho]], [[1.0]], [[1.0]], [[0.0]]))
+
+
+@pytest.mark.parametrize("lam, size", [(0.5, 2), (0.5, 5), (-0.8, 3), (0.9, 4), (0.0, 6)])
+def test_defective_A_jordan_block_contains_the_truth(lam, size):
+    A = lam * np.eye(size) + np.diag(np.ones(size - 1), 1)  # one Jordan block
+    G = DiscreteSystem(A, np.eye(size)[:, -1:], np.eye(size)[:1], [[0.0]])
+    try:
+        nb = linf_induced_norm(G, rtol=1e-8)
+    except NumericalError:  # declining is allowed (a clean NumericalError), a wrong answer not
+        return
+    tb = truth_bracket(G)
+    assert tb.decided
+    assert nb.entrywise_upper[0, 0] >= tb.lo[0, 0] and nb.entrywise_lower[0, 0] <= tb.hi[0, 0]
+
+
+def test_defective_A_near_the_circle_declines_or_is_right():
+    A = 0.99 * np.eye(5) + np.diag(np.ones(4), 1)
+    G = DiscreteSystem(A, np.eye(5)[:, -1:], np.eye(5)[:1], [[0.0]])
+    try:
+        nb = linf_induced_norm(G, rtol=1e-6)
+    except NumericalError:
+        return
+    tb = truth_bracket(G, max_horizon=2**23)
+    assert not tb.decided or (nb.upper >= tb.lo.max() and nb.lower <= tb.hi.max())
+
+
+@pytest.mark.parametrize("sys, N", [
+    (2.0, [[2.0]]),
+    (np.array([[1.0, -2.0], [3.0, 0.5]]), [[1.0, 2.0], [3.0, 0.5]]),
+    (DiscreteSystem([[0.5]], [[0.0]], [[1.0]], [[-3.0]]), [[3.0]]),  # B = 0
+    (DiscreteSystem([[0.5]], [[1.0]], [[0.0]], [[0.25]]), [[0.25]]),  # C = 0
+    (DiscreteSystem(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), [[1.0, -1.0]]),
+     [[1.0, 1.0]]),
+])
+def test_D_only_systems_are_exact(sys, N):
+    # source: definition -- only h[0] = D is non-zero, N = |D|
+    nb = linf_induced_norm(sys)
+    np.testing.assert_allclose(nb.entrywise_upper, N, rtol=1e-15)
+    np.testing.assert_allclose(nb.entrywise_lower, N, rtol=1e-15)

@@ -416,3 +416,56 @@ def test_constraint_from_certificate_reads_both_norms():
 def test_project_refuses_unknown_method():
     with pytest.raises(InputError, match="method"):
         projections.project([[1.0]], 1.0, method="nearest")
+
+
+# --------------------------------------------------------------------------------------------
+# the cvxpy projection checks what the solver returns
+
+
+@pytest.mark.parametrize("bad", [np.nan, 3e12, -3.0])
+def test_cvxpy_projection_outside_the_ball_is_a_solver_error(bad, monkeypatch):
+    # a point the solver calls optimal but that is not finite or not in the ball would let a
+    # controller with projection="cvxpy" run gains its beta certificate does not cover
+    from robust_oco_cert import OCOController
+
+    real = cp.Problem.solve
+
+    def broken(self, *args, **kwargs):
+        real(self, *args, **kwargs)
+        for v in self.variables():
+            v.save_value(np.full(v.shape, bad))
+
+    monkeypatch.setattr(cp.Problem, "solve", broken)
+    V = np.array([[3.0, -1.0, 0.5], [0.2, 0.1, -0.1]])
+    with pytest.raises(SolverError, match="not in it"):
+        project_linf_ball(V, 1.0, method="cvxpy")
+    ctrl = OCOController((np.diag([0.5, 0.5, 0.5]), np.eye(3)[:, :2]), np.zeros((2, 3)), H=1,
+                         eta=1e-3, Q=np.eye(3), R=np.eye(2), beta=1.0, projection="cvxpy")
+    with pytest.raises(SolverError):
+        ctrl.project(V)
+
+
+@pytest.mark.parametrize("mode", ["raise", "infeasible", "solver_error", "none", "inaccurate"])
+def test_cvxpy_projection_under_a_failing_solver_is_feasible_or_our_error(mode, monkeypatch):
+    real = cp.Problem.solve
+
+    def solve(self, *args, **kwargs):
+        if mode == "raise":
+            raise cp.error.SolverError("injected solver crash")
+        if mode in ("infeasible", "solver_error"):
+            self._status = cp.INFEASIBLE if mode == "infeasible" else cp.SOLVER_ERROR
+            return None
+        result = real(self, *args, **kwargs)
+        for v in self.variables():
+            v.save_value(None if mode == "none" else v.value * 1.5)
+        if mode == "inaccurate":
+            self._status = cp.OPTIMAL_INACCURATE
+        return result
+
+    monkeypatch.setattr(cp.Problem, "solve", solve)
+    V = np.array([[3.0, -1.0, 0.5], [0.2, 0.1, -0.1]])
+    try:
+        M = project_linf_ball(V, 1.0, method="cvxpy")
+    except SolverError:
+        return
+    assert np.all(np.isfinite(M)) and induced_inf_norm(M) <= 1.0 + 1e-9
