@@ -27,7 +27,7 @@ from collections.abc import Callable
 import cvxpy  # noqa: F401  (imported here so that "cvxpy cold" does not include the import)
 import numpy as np
 
-from robust_oco_cert.projections import _cvxpy_problem, project_linf_ball, project_rows_l1
+from robust_oco_cert.projections import project_linf_ball, project_rows_l1
 
 SIZES = [(1, 1), (5, 50), (20, 500)]
 N_STEPS = 8  # distinct gradient steps cycled through in every timing loop
@@ -66,7 +66,7 @@ def random_steps(
 
 def bench_size(shape: tuple[int, int], rng: np.random.Generator) -> dict[str, object]:
     steps = random_steps(rng, shape)
-    _cvxpy_problem.cache_clear()
+    # every shape is timed once: its first cvxpy call builds and canonicalises the problem
     start = time.perf_counter()
     project_linf_ball(*steps[0], method="cvxpy")
     cold = time.perf_counter() - start

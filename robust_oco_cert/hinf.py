@@ -60,8 +60,9 @@ from typing import Any
 
 import numpy as np
 
+from ._solvers import solve, solver_name
 from ._validation import as_matrix, check_positive, read_only
-from .exceptions import InputError, NumericalError
+from .exceptions import InputError, NumericalError, SolverError
 from .rounding import UNIT_ROUNDOFF, gamma_n
 from .systems import DiscreteSystem, as_system
 
@@ -573,11 +574,10 @@ def _sdp_X(G: DiscreteSystem, gamma: float) -> np.ndarray | None:
     )
     L = 0.5 * (L + L.T)
     prob = cp.Problem(cp.Maximize(t), [L + t * np.eye(n + m) << 0, X >> t * np.eye(n)])
-    try:
-        with warnings.catch_warnings():  # an inaccurate answer is simply not verified below
-            warnings.simplefilter("ignore", UserWarning)
-            prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
-    except cp.error.SolverError:
+    try:  # an inaccurate answer is simply not verified by the caller
+        solve(prob, solver_name(None), what="the bounded-real SDP", hint="",
+              tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+    except (SolverError, InputError):  # a failed or missing solver: no candidate
         return None
     if X.value is None or t.value is None or not t.value > 0:
         return None

@@ -34,14 +34,12 @@ References
 
 from __future__ import annotations
 
-import functools
 import math
-import threading
-import warnings
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._solvers import ProblemCache, solve, solver_name
 from ._validation import as_finite_array, check_nonnegative, check_options, check_positive
 from .exceptions import DimensionError, InputError, SolverError
 
@@ -231,55 +229,43 @@ def _shrink_into_ball(A: np.ndarray, radius: float) -> None:
 _CVXPY_FEAS_RTOL = 1e-6
 
 
-#: Guards the shared problems of :func:`_cvxpy_problem` between threads.
-_CVXPY_LOCK = threading.Lock()
-
-
-@functools.lru_cache(maxsize=32)
 def _cvxpy_problem(
-    rows: int, cols: int
+    shape: tuple[int, int],
 ) -> tuple[cp.Problem, cp.Parameter, cp.Parameter, cp.Variable]:
     """Build (once per shape) the parameterised problem ``min ‖X − V‖_F² s.t. ‖X‖_∞ ≤ β``.
 
     ``V`` and ``β`` are cvxpy Parameters, so a re-solve for new data reuses the canonicalisation
-    (the problem is DPP). Cached per shape and shared: :func:`_project_cvxpy` uses it under
-    ``_CVXPY_LOCK``.
+    (the problem is DPP). Cached per shape and shared through :data:`_CVXPY_PROBLEMS`.
     """
     import cvxpy as cp
 
-    V = cp.Parameter((rows, cols), name="V")
+    V = cp.Parameter(shape, name="V")
     beta = cp.Parameter(nonneg=True, name="beta")
-    X = cp.Variable((rows, cols), name="M")
+    X = cp.Variable(shape, name="M")
     # cvxpy's matrix "inf" norm is the largest absolute row sum, max(norm1(X, axis=1)).
     problem = cp.Problem(cp.Minimize(cp.sum_squares(X - V)), [cp.norm(X, "inf") <= beta])
     return problem, V, beta, X
 
 
-def _project_cvxpy(V: np.ndarray, beta: float) -> np.ndarray:
-    import cvxpy as cp
+_CVXPY_PROBLEMS = ProblemCache(_cvxpy_problem, maxsize=32)
 
+
+def _project_cvxpy(V: np.ndarray, beta: float) -> np.ndarray:
     scale = float(np.abs(V).max())
     if scale == 0.0:  # the origin is in the ball; scaling would divide by zero
         return V.copy()
-    problem, V_par, beta_par, X = _cvxpy_problem(*V.shape)
-    with _CVXPY_LOCK:  # the cached problem is shared: parameters, solve and solution together
+    solver = solver_name(None)
+    with _CVXPY_PROBLEMS.use(V.shape) as (problem, V_par, beta_par, X):
         V_par.value = V / scale  # solve the scaled problem: the tolerances become relative
         beta_par.value = beta / scale
-        try:
-            with warnings.catch_warnings():  # an inaccurate solve raises SolverError below
-                warnings.simplefilter("ignore", UserWarning)
-                problem.solve(solver=cp.CLARABEL, **CVXPY_SOLVER_OPTIONS)
-        except cp.error.SolverError as exc:
-            raise SolverError(
-                f"Clarabel failed on the projection of a {V.shape} gain onto the β = {beta:g} "
-                f"ball ({exc}); use method='exact', which needs no solver"
-            ) from exc
-        status = problem.status
+        solve(problem, solver, what=f"the projection of a {V.shape} gain onto the β = {beta:g} "
+              "ball", hint="use method='exact', which needs no solver", accept=("optimal",),
+              **CVXPY_SOLVER_OPTIONS)
         out = None if X.value is None else np.array(X.value, dtype=float) * scale
-    if status != cp.OPTIMAL or out is None:
+    if out is None:
         raise SolverError(
-            f"Clarabel returned status {status!r} on the projection of a {V.shape} gain "
-            f"onto the β = {beta:g} ball; use method='exact', which needs no solver"
+            f"{solver} returned no point for the projection of a {V.shape} gain onto the "
+            f"β = {beta:g} ball; use method='exact', which needs no solver"
         )
     # the solver's claim is checked: a non-finite or clearly infeasible point is refused (the
     # OCO controller relies on ‖M_t‖ ≤ β, which is what a β certificate covers)

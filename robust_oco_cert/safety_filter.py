@@ -60,15 +60,13 @@ References
 
 from __future__ import annotations
 
-import functools
 import math
-import threading
-import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._solvers import ProblemCache, solve, solver_name
 from ._validation import check_nonnegative, check_options
 from .exceptions import DimensionError, InputError, SolverError
 from .learners import DisturbanceController, window
@@ -369,15 +367,11 @@ class FilteredController:
 # --------------------------------------------------------------------------------------------
 # the cvxpy formulation (reference)
 # --------------------------------------------------------------------------------------------
-#: Guards the shared problems of :func:`_filter_problem` between threads.
-_LOCK = threading.Lock()
-
-
-@functools.lru_cache(maxsize=16)
-def _filter_problem(nu: int, nw: int) -> tuple[cp.Problem, Any, Any, Any, Any]:
+def _filter_problem(shape: tuple[int, int]) -> tuple[cp.Problem, Any, Any, Any, Any]:
     """``min ‖M W − û‖_∞ s.t. ‖M‖_{∞→∞} ≤ β`` with ``W``, ``û``, ``β`` as parameters (DPP)."""
     import cvxpy as cp
 
+    nu, nw = shape
     W = cp.Parameter(nw, name="W")
     u_hat = cp.Parameter(nu, name="u_hat")
     beta = cp.Parameter(nonneg=True, name="beta")
@@ -387,25 +381,22 @@ def _filter_problem(nu: int, nw: int) -> tuple[cp.Problem, Any, Any, Any, Any]:
     return prob, W, u_hat, beta, M
 
 
-def _solve_cvxpy(M: np.ndarray, W: np.ndarray, u_hat: np.ndarray, beta: float) -> np.ndarray:
-    import cvxpy as cp
+_FILTER_PROBLEMS = ProblemCache(_filter_problem, maxsize=16)
 
+
+def _solve_cvxpy(M: np.ndarray, W: np.ndarray, u_hat: np.ndarray, beta: float) -> np.ndarray:
     if math.isinf(beta):
         return M.copy()
     scale = max(float(np.abs(W).max(initial=0.0)), 1e-300)
-    prob, Wp, up, bp, Mv = _filter_problem(*M.shape)
-    with _LOCK:
+    solver = solver_name(None)
+    with _FILTER_PROBLEMS.use(M.shape) as (prob, Wp, up, bp, Mv):
         # solve for M' = M s with W' = W / s (s = ‖W‖_∞): M' W' = M W, ‖M'‖ ≤ β s
         Wp.value, up.value, bp.value = W / scale, u_hat, beta * scale
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)
-                prob.solve(solver=cp.CLARABEL, **CVXPY_SOLVER_OPTIONS)
-        except cp.error.SolverError as exc:
-            raise SolverError(f"Clarabel failed on the safety-filter LP ({exc}); use "
-                              "form='explicit', which needs no solver") from exc
-        status, val = prob.status, Mv.value
-    if status != cp.OPTIMAL or val is None:
-        raise SolverError(f"Clarabel returned status {status!r} on the safety-filter LP; use "
+        solve(prob, solver, what="the safety-filter LP",
+              hint="use form='explicit', which needs no solver", accept=("optimal",),
+              **CVXPY_SOLVER_OPTIONS)
+        val = Mv.value
+    if val is None:
+        raise SolverError(f"{solver} returned no point for the safety-filter LP; use "
                           "form='explicit', which needs no solver")
     return np.array(val, dtype=float) / scale

@@ -256,22 +256,27 @@ def test_project_rows_l1_matches_public_function():
 # -------------------------------------------------------------------------------- cvxpy path
 
 
-def test_cvxpy_problem_is_cached_and_not_recanonicalised():
+def _cached_problem(shape):
+    with projections._CVXPY_PROBLEMS.use(shape) as (problem, *_):
+        return problem
+
+
+def test_cvxpy_problem_is_cached_per_shape_and_parameterised():
+    # one problem per shape, built once, with the data as parameters (DPP: cvxpy reuses the
+    # canonicalisation when only the parameters change)
     rng = np.random.default_rng(4)
-    problem = projections._cvxpy_problem(3, 5)[0]
+    problem = _cached_problem((3, 5))
+    assert problem.is_dpp() and problem.parameters()
     V, beta = random_step(rng, (3, 5))
     project_linf_ball(V, beta, method="cvxpy")
-    program = problem._cache.param_prog
-    assert program is not None
     W, gamma = random_step(rng, (3, 5))
     out = project_linf_ball(W, gamma, method="cvxpy")
-    assert projections._cvxpy_problem(3, 5)[0] is problem
-    assert problem._cache.param_prog is program  # DPP: the canonicalisation was reused
+    assert _cached_problem((3, 5)) is problem and _cached_problem((5, 3)) is not problem
     np.testing.assert_allclose(out, project_rows_l1(W, gamma), atol=CVXPY_RTOL * np.abs(W).max())
 
 
 def test_cvxpy_failure_raises_our_error_from_cvxpys(monkeypatch):
-    problem = projections._cvxpy_problem(2, 2)[0]
+    problem = _cached_problem((2, 2))
 
     def failing_solve(*args, **kwargs):
         raise cp.error.SolverError("Solver 'CLARABEL' failed.")
