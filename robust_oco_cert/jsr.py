@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 
 from ._solvers import solve as solve_problem
-from ._validation import as_finite_array, check_count, check_options
+from ._validation import as_finite_array, check_count, check_options, read_only
 from .exceptions import DimensionError, InputError, SolverError
 
 __all__ = [
@@ -562,13 +562,8 @@ def _invariant_polytope(
         for j, c in cols[i]:
             C[: c.size, j] = lam * c
         coeffs.append(sp.csc_matrix(C))
-    return PolytopeNorm(V=_ro(V), coefficients=tuple(coeffs), basis=basis, candidate=seq)
-
-
-def _ro(arr: np.ndarray) -> np.ndarray:
-    out = np.array(arr, copy=True)
-    out.setflags(write=False)
-    return out
+    return PolytopeNorm(V=read_only(V, dtype=None), coefficients=tuple(coeffs), basis=basis,
+                        candidate=seq)
 
 
 # --------------------------------------------------------------------------------------------
@@ -620,7 +615,8 @@ def quadratic_norm(matrices: Any, gamma: float, *, length: int = 1) -> Quadratic
     P = _QuadraticProblem(X).solve(float(gamma) ** (2 * length))
     if P is None:
         return None
-    return QuadraticNorm(P=_ro(0.5 * (P + P.T)), length=length, gamma=float(gamma) ** length)
+    return QuadraticNorm(P=read_only(0.5 * (P + P.T), dtype=None), length=length,
+                         gamma=float(gamma) ** length)
 
 
 def _quadratic(A: np.ndarray, k: int, lower: float) -> QuadraticNorm:
@@ -630,7 +626,7 @@ def _quadratic(A: np.ndarray, k: int, lower: float) -> QuadraticNorm:
     Xs = X / scale
     hi = float(np.linalg.norm(Xs, 2, axis=(1, 2)).max()) * (1 + 1e-9)
     lo = 1.0 - 1e-12 if lower > 0 else 0.0
-    best = QuadraticNorm(P=_ro(np.eye(A.shape[1])), length=k, gamma=hi * scale)
+    best = QuadraticNorm(P=read_only(np.eye(A.shape[1]), dtype=None), length=k, gamma=hi * scale)
     best_up = best.bound(A)
     prob = _QuadraticProblem(Xs)
     while hi - lo > _GAMMA_RTOL * hi:
@@ -639,7 +635,7 @@ def _quadratic(A: np.ndarray, k: int, lower: float) -> QuadraticNorm:
         if P is None:
             lo = mid
             continue
-        cand = QuadraticNorm(P=_ro(0.5 * (P + P.T)), length=k, gamma=mid * scale)
+        cand = QuadraticNorm(P=read_only(0.5 * (P + P.T), dtype=None), length=k, gamma=mid * scale)
         up = cand.bound(A)
         if up < best_up:
             best, best_up = cand, up
@@ -738,5 +734,6 @@ def jsr(
             upper, cert, used, exact = up, q, "quadratic", False
     assert cert is not None
     upper = max(upper, lower)
-    return JSRBracket(lower=lower, upper=upper, witness=seq, product=_ro(product(A, seq)),
+    return JSRBracket(lower=lower, upper=upper, witness=seq,
+                      product=read_only(product(A, seq), dtype=None),
                       certificate=cert, method=used, exact=exact, matrices=A)

@@ -56,7 +56,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import check_options, check_positive
+from ._validation import check_options, check_positive, read_only
 from .disturbances import (
     DISTURBANCES,
     random_disturbance,
@@ -134,11 +134,6 @@ def _check_threshold(value: Any) -> float:
 # --------------------------------------------------------------------------------------------
 # results
 # --------------------------------------------------------------------------------------------
-def _ro(arr: np.ndarray) -> np.ndarray:
-    arr.setflags(write=False)
-    return arr
-
-
 def _beta_json(beta: float) -> float | str:
     return "inf" if math.isinf(beta) else float(beta)
 
@@ -463,10 +458,12 @@ def _trajectory(raw: dict[str, Any], d: np.ndarray, thr: float, beta: float,
     r = finish_run(raw, 0)
     div = r["diverged_at"] is not None
     avg = math.inf if div else float(np.sum(r["cost"]) / (d.shape[0] - 1))
+    frozen = {key: read_only(r[key], copy=False) for key in ("x", "u", "w", "M", "cost")}
     return Trajectory(
-        states=_ro(r["x"]), inputs=_ro(r["u"]), w_hat=_ro(r["w"]), gains=_ro(r["M"]),
-        disturbance=_ro(d), cost=_ro(r["cost"]), average_cost=avg, diverged=div,
-        diverged_at=r["diverged_at"], divergence_threshold=thr, projection_steps=r["active"],
+        states=frozen["x"], inputs=frozen["u"], w_hat=frozen["w"], gains=frozen["M"],
+        disturbance=read_only(d, copy=False), cost=frozen["cost"], average_cost=avg,
+        diverged=div, diverged_at=r["diverged_at"], divergence_threshold=thr,
+        projection_steps=r["active"],
         beta=beta, engine=engine,
     )
 
@@ -561,11 +558,13 @@ def beta_sweep(
         gmax[i] = float(np.abs(Ms[i, :stop]).sum(axis=2).max()) if stop else 0.0
     avg = np.where(k < 0, np.nansum(cost, axis=1) / (N - 1), np.inf)
     shape = (nP, nB)
+    fields = {
+        "average_cost": avg, "diverged": k >= 0, "diverged_at": k.copy(), "peak_state": peak,
+        "peak_input": peak_u, "max_gain_norm": gmax, "projection_steps": raw["active"].copy(),
+        "divergence_threshold": np.full(nB * nP, thr),
+    }
     return BetaSweep(
-        betas=_ro(b.copy()), plants=names, average_cost=_ro(avg.reshape(shape)),
-        diverged=_ro((k >= 0).reshape(shape)), diverged_at=_ro(k.reshape(shape).copy()),
-        peak_state=_ro(peak.reshape(shape)), peak_input=_ro(peak_u.reshape(shape)),
-        max_gain_norm=_ro(gmax.reshape(shape)),
-        projection_steps=_ro(raw["active"].reshape(shape).copy()),
-        cost=_ro(cost.reshape(shape + (N,))), divergence_threshold=_ro(np.full(shape, thr)),
+        betas=read_only(b, dtype=None), plants=names,
+        cost=read_only(cost.reshape(shape + (N,)), copy=False),
+        **{key: read_only(value.reshape(shape), copy=False) for key, value in fields.items()},
     )
