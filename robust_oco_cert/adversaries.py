@@ -86,6 +86,7 @@ __all__ = [
     "make_families",
     "product_rate",
     "run_families",
+    "window_realization",
 ]
 
 #: Adversarial families, in the order their runs are stored.
@@ -158,8 +159,24 @@ class AugmentedLoop:
         return self.Az + self.Bz @ G
 
 
-def augment_loop(name: str, loop: DeltaLoop, H: int) -> AugmentedLoop:
-    """Append the ``H − 1`` past estimates to the state of ``loop`` (module docstring)."""
+def window_realization(
+    loop: DeltaLoop, H: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(A_z, B_z, C_z, D_z)`` of the loop with the ``H − 1`` past estimates in its state.
+
+    ``z_t = [s_t; ŵ_{t−1}; …; ŵ_{t−H+1}]`` with ``s_t`` the state of ``loop``;
+    ``z_{t+1} = A_z z_t + B_z u_t`` and the window ``W_t = C_z z_t + D_z u_t`` (module
+    docstring). ``D_z`` is the estimator's feedthrough from ``u`` (zero for the one-step
+    estimator).
+
+    Examples
+    --------
+    >>> from robust_oco_cert import build_lft
+    >>> from robust_oco_cert.lft import closed_loop_with_delta
+    >>> loop = closed_loop_with_delta(build_lft((0.9, 0.1), 0.15), 0.1)
+    >>> [M.shape for M in window_realization(loop, 2)]
+    [(3, 3), (3, 1), (2, 3), (2, 1)]
+    """
     S = loop.system
     iu, iw = loop.input_slices["u_oco"], loop.output_slices["w_hat"]
     A, Bu = S.A, S.B[:, iu]
@@ -178,8 +195,13 @@ def augment_loop(name: str, loop: DeltaLoop, H: int) -> AugmentedLoop:
     Bz = np.zeros((nz, nu))
     Bz[:n] = Bu
     Bz[n:] = Dz[:nm]
-    T = loop.T
-    return AugmentedLoop(name=name, Az=Az, Bz=Bz, Cz=Cz, Dz=Dz, T=T, norm=_t_norm(T))
+    return Az, Bz, Cz, Dz
+
+
+def augment_loop(name: str, loop: DeltaLoop, H: int) -> AugmentedLoop:
+    """Append the ``H − 1`` past estimates to the state of ``loop`` (module docstring)."""
+    Az, Bz, Cz, Dz = window_realization(loop, H)
+    return AugmentedLoop(name=name, Az=Az, Bz=Bz, Cz=Cz, Dz=Dz, T=loop.T, norm=_t_norm(loop.T))
 
 
 def _t_norm(T: DiscreteSystem) -> NormBound | None:

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from ._validation import check_count, check_positive, read_only
+from .adversaries import window_realization
 from .exceptions import InputError, NumericalError
 from .jsr import (
     PolytopeNorm,
@@ -202,25 +203,13 @@ def switched_loop(
     """
     H = check_count(H, "H", minimum=1, maximum=MAX_H)
     loop = _delta_loop(plant, K, uncertainty, estimator)
-    S = loop.system
-    iu, iw = loop.input_slices["u_oco"], loop.output_slices["w_hat"]
-    A, Bu, Cw, Dwu = S.A, S.B[:, iu], S.C[iw], S.D[iw, iu]
-    if np.any(Dwu):
+    Az, Bz, Cz, Dz = window_realization(loop, H)
+    if np.any(Dz):
         raise InputError(
             "the estimator has a feedthrough from u to w_hat (D_e2 != 0): the loop is not affine "
             "in M and the vertex gains do not decide stability; use an estimator with D_e2 = 0"
         )
-    n, nx = A.shape[0], Cw.shape[0]
-    nm = nx * (H - 1)
-    nz, nw = n + nm, nx * H
-    Cz = np.zeros((nw, nz))
-    Cz[:nx, :n] = Cw
-    Cz[nx:, n:] = np.eye(nm)
-    Az = np.zeros((nz, nz))
-    Az[:n, :n] = A
-    Az[n:] = Cz[:nm]  # shift: z+ holds [ŵ_t; …; ŵ_{t−H+2}]
-    Bz = np.zeros((nz, Bu.shape[1]))
-    Bz[:n] = Bu
+    n = loop.system.nstates
     return SwitchedLoop(Az=read_only(Az), Bz=read_only(Bz), Cz=read_only(Cz), H=H, nloop=n)
 
 
