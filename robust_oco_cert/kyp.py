@@ -56,8 +56,9 @@ import numpy as np
 from ._json import from_json_float, jsonable
 from ._solvers import ProblemCache, solve
 from ._validation import read_only
+from .bounded_real import KYPCheck, kyp_lmi_check
 from .exceptions import NumericalError, SolverError
-from .hinf import HinfBound, KYPCheck, control_hinf_norm, hinf_norm, kyp_lmi_check
+from .hinf import HinfBound, control_hinf_norm, hinf_norm
 from .rounding import round_up
 from .structure import Structure
 from .systems import DiscreteSystem

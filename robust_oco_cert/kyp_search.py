@@ -14,9 +14,10 @@ from typing import Any
 import numpy as np
 
 from ._validation import check_options, check_positive, read_only
+from .bounded_real import KYPCheck
 from .exceptions import InputError, NumericalError, SolverError
 from .fir import check_H
-from .hinf import HinfBound, KYPCheck, hinf_norm
+from .hinf import HinfBound, hinf_norm
 from .kyp import (
     SDP_SOLVERS,
     LMIAttempt,
