@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_finite_array
+from ._validation import as_finite_array, check_count
 from .exceptions import DimensionError, InputError
 from .oco import MAX_H
 from .projections import induced_inf_norm
@@ -22,12 +22,8 @@ __all__ = ["fir_induced_norm", "fir_worst_case_input", "fir_ltv_l2_bound", "chec
 
 
 def check_H(H: Any) -> int:
-    """``H`` as an int if it is a FIR length ``1 <= H <= MAX_H``; else InputError."""
-    if isinstance(H, bool) or not isinstance(H, int | np.integer) or H < 1:
-        raise InputError(f"H must be an integer >= 1; found {H!r}")
-    if H > MAX_H:
-        raise InputError(f"H = {H} is too large (at most {MAX_H}, as for the OCO controller)")
-    return int(H)
+    """``H`` as an int if it is a FIR length ``1 <= H <= MAX_H`` (as for the OCO controller)."""
+    return check_count(H, "H", minimum=1, maximum=MAX_H)
 
 
 def _as_gain_sequence(M_seq: Any) -> np.ndarray:

@@ -29,7 +29,14 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_matrix, check_nonnegative, check_options, check_positive, read_only
+from ._validation import (
+    as_matrix,
+    check_count,
+    check_nonnegative,
+    check_options,
+    check_positive,
+    read_only,
+)
 from .exceptions import DimensionError, InputError, NumericalError
 from .lft import Baseline, Estimator, as_baseline, baseline_loop
 from .opgd import (
@@ -44,6 +51,7 @@ from .projections import (
     constraint_from_certificate,
     gain_norm,
     project,
+    projection_for,
 )
 from .systems import DiscreteSystem, as_plant
 
@@ -73,22 +81,6 @@ def _check_weight(value: Any, name: str, n: int, *, definite: bool) -> np.ndarra
             f"{name} must be positive semidefinite; its smallest eigenvalue is {lam:.6g}"
         )
     return W
-
-
-def _check_horizon(H: Any) -> int:
-    if isinstance(H, bool) or not isinstance(H, int | np.integer):
-        if isinstance(H, float) and H.is_integer():
-            H = int(H)
-        else:
-            raise InputError(f"H must be an integer >= 1; found {H!r}")
-    if H < 1:
-        raise InputError(f"H must be an integer >= 1 (the rollout has H steps); found {H}")
-    if H > MAX_H:
-        raise InputError(
-            f"H = {H} is too large (at most {MAX_H}): every step rolls out H steps and the "
-            "controller stores H powers of A - B K"
-        )
-    return int(H)
 
 
 def _is_system(K: Any) -> bool:
@@ -228,7 +220,7 @@ class OCOController:
         A_, B_ = np.array(G.A), np.array(G.B)
         nx, nu = B_.shape
         K_, base = _resolve_baseline(K, nx, nu)
-        self._H = _check_horizon(H)
+        self._H = check_count(H, "H", minimum=1, maximum=MAX_H)
         self._eta = check_positive(eta, "eta")
         self._Q = _check_weight(Q, "Q", nx, definite=False)
         self._R = _check_weight(R, "R", nu, definite=True)
@@ -705,14 +697,6 @@ class OCOController:
         beta, norm, H_ = constraint_from_certificate(cert, H=H)
         if H_ is None:
             raise InputError("H is required with an l-inf certificate (it holds for any H)")
-        method = projection if projection is not None else (
-            "exact" if norm == "linf" else "spectral")
-        check_options(method, "projection", tuple(PROJECTIONS))
-        if PROJECTIONS[method] != norm:
-            raise InputError(
-                f"projection {method!r} maps onto a {PROJECTIONS[method]} ball but the "
-                f"certificate bounds the {norm} norm; use one of "
-                f"{[k for k, v in PROJECTIONS.items() if v == norm]}"
-            )
+        method = projection_for(norm, projection)
         return cls(plant, K, H=H_, eta=eta, Q=Q, R=R, beta=beta, projection=method,
                    **options)

@@ -55,6 +55,7 @@ __all__ = [
     "induced_inf_norm",
     "project",
     "project_batch",
+    "projection_for",
     "project_linf_ball",
     "project_rows_l1",
     "project_spectral_ball",
@@ -551,6 +552,29 @@ def project_batch(
     if active.any():
         kernel(V, betas, active, s)
     return V, active
+
+
+def projection_for(norm: str, projection: str | None = None) -> str:
+    """Return the key of :data:`PROJECTIONS` that imposes a bound on the ``norm`` of the gains.
+
+    ``projection=None`` gives the default, ``"exact"`` for ``"linf"`` and ``"spectral"`` for
+    ``"l2"``; a named projection must map onto a ball of that norm.
+
+    Examples
+    --------
+    >>> projection_for("l2"), projection_for("linf", "radial")
+    ('spectral', 'radial')
+    """
+    method = projection if projection is not None else (
+        "exact" if norm == "linf" else "spectral")
+    check_options(method, "projection", tuple(PROJECTIONS))
+    if PROJECTIONS[method] != norm:
+        raise InputError(
+            f"projection {method!r} maps onto a {PROJECTIONS[method]} ball but the "
+            f"certificate bounds the {norm} norm; use one of "
+            f"{[k for k, v in PROJECTIONS.items() if v == norm]}"
+        )
+    return method
 
 
 def constraint_from_certificate(
