@@ -17,7 +17,8 @@ from .exceptions import InputError, NumericalError, SolverError, UnstableSystemE
 from .hinf import hinf_norm
 from .lft import Estimator, Interconnection, build_lft
 from .norms import NormBound, linf_induced_norm
-from .search import NORMS, BetaResult, KnownDeltaResult, known_delta_beta, max_beta
+from .search import NORMS, known_delta_beta, max_beta
+from .search_results import BetaResult, KnownDeltaResult
 from .systems import as_system
 
 __all__ = ["MarginReport", "certify_margin"]
@@ -30,7 +31,7 @@ class MarginReport:
     Attributes
     ----------
     status, reason, beta, beta_upper, d_scales, binding_rows, certificate, norm, method
-        As in :class:`~robust_oco_cert.search.BetaResult` (``result``).
+        As in :class:`~robust_oco_cert.search_results.BetaResult` (``result``).
     delta : float
         The uncertainty bound used.
     delta_source : str
@@ -303,8 +304,8 @@ def certify_margin(
         ``beta``: the certified ``beta`` (``nan`` if none) with its verified ``certificate``;
         the bracket top ``beta_upper`` (``nan`` in l2, where none is proven), D-scales,
         binding rows, the Theorem 1 ``beta`` and, with ``uncertainty``, the
-        :class:`~robust_oco_cert.search.KnownDeltaResult`. If the baseline does not stabilise
-        the true plant, the report says "not certified" with that reason (and
+        :class:`~robust_oco_cert.search_results.KnownDeltaResult`. If the baseline does not
+        stabilise the true plant, the report says "not certified" with that reason (and
         ``known_delta = None``).
 
     Examples
