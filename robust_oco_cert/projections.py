@@ -185,7 +185,7 @@ def project_rows_l1(V: np.ndarray, radius: float) -> np.ndarray:
         return V.copy()
     n = V.shape[1]
     if n == 1:  # each row is a scalar: the ℓ1 ball is an interval and the projection a clip
-        return np.clip(V, -radius, radius)
+        return np.minimum(np.maximum(V, -radius), radius)  # np.clip, without its overhead
     every = bool(active.all())
     A = absV if every else absV[active]  # only active rows are sorted
     # theta = max_j (u_1 + ... + u_j - radius) / j over the sorted |v| (u_1 >= u_2 >= ...): every
@@ -335,6 +335,10 @@ def project_linf_ball(M: Any, beta: float, *, method: str = "exact") -> np.ndarr
     arr = _as_gain(M)
     beta = check_nonnegative(beta, "beta", allow_inf=True)
     check_options(method, "method", PROJECTION_METHODS)
+    if method == "exact" and 0.0 < beta < math.inf and arr.size:
+        # the checked gain goes straight to the kernel (what project_batch does for one gain,
+        # without its batch bookkeeping); the kernel never writes into its argument
+        return _from_stacked(project_rows_l1(_to_stacked(arr), beta), arr.shape)
     return _project(arr, beta, method)
 
 
