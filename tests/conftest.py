@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import pytest
 from hypothesis import HealthCheck, settings
 
 #: Examples per property test that does not set its own ``max_examples``.
@@ -32,3 +33,17 @@ _COMMON: dict[str, Any] = {
 settings.register_profile("ci", derandomize=True, **_COMMON)
 settings.register_profile("explore", derandomize=False, **_COMMON)
 settings.load_profile("ci")
+
+
+@pytest.fixture
+def injectable_cvxpy_status(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Let a fake ``Problem.solve`` report a status by setting ``problem.injected_status``.
+
+    cvxpy's ``Problem.status`` is patched to return that attribute when it is set and cvxpy's
+    own status otherwise, so tests inject failures without writing cvxpy's private state.
+    """
+    import cvxpy as cp
+
+    own = cp.Problem.status.fget
+    monkeypatch.setattr(cp.Problem, "status",
+                        property(lambda self: getattr(self, "injected_status", None) or own(self)))

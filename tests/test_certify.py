@@ -631,15 +631,14 @@ def test_solver_failure_is_our_error_from_cvxpy(monkeypatch, call):
     assert max_beta(lft, 1.0).status == CERTIFIED
 
 
-def test_solver_bad_status_is_our_error(monkeypatch):
+def test_solver_bad_status_is_our_error(monkeypatch, injectable_cvxpy_status):
     ex, lft = _paper()
 
     def infeasible(self, *args, **kwargs):
-        self._status = cvxpy.INFEASIBLE
+        self.injected_status = cvxpy.INFEASIBLE
         return None
 
     monkeypatch.setattr(cvxpy.Problem, "solve", infeasible)
-    monkeypatch.setattr(cvxpy.Problem, "status", property(lambda self: self._status))
     with pytest.raises(SolverError, match="returned status 'infeasible'"):
         max_beta(lft, 1.0, method="lp")
 
@@ -795,7 +794,7 @@ def _broken_solve(mode: str):
         if mode == "raise":
             raise cvxpy.error.SolverError("injected solver crash")
         if mode in ("infeasible", "unbounded", "solver_error"):
-            self._status = {"infeasible": cvxpy.INFEASIBLE, "unbounded": cvxpy.UNBOUNDED,
+            self.injected_status = {"infeasible": cvxpy.INFEASIBLE, "unbounded": cvxpy.UNBOUNDED,
                             "solver_error": cvxpy.SOLVER_ERROR}[mode]
             return None
         result = real(self, *args, **kwargs)
@@ -807,7 +806,7 @@ def _broken_solve(mode: str):
                        "inaccurate": None}[mode]
                 v.save_value(np.full(v.shape, bad) if bad is not None else v.value * 1.5)
         if mode == "inaccurate":
-            self._status = cvxpy.OPTIMAL_INACCURATE
+            self.injected_status = cvxpy.OPTIMAL_INACCURATE
         return result
 
     return solve
@@ -819,7 +818,8 @@ SOLVER_MODES = ["raise", "infeasible", "unbounded", "solver_error", "nan", "nega
 
 @pytest.mark.parametrize("mode", SOLVER_MODES)
 @pytest.mark.parametrize("what", ["max_beta", "certify_low", "certify_high", "certify_margin"])
-def test_injected_solver_failure_never_returns_a_false_certificate(what, mode, monkeypatch):
+def test_injected_solver_failure_never_returns_a_false_certificate(
+        what, mode, monkeypatch, injectable_cvxpy_status):
     lft = build_lft((0.9, 0.1), 0.15)
     ref = max_beta(lft, 1.0)  # beta certified without any injection, and its bracket top
     monkeypatch.setattr(cvxpy.Problem, "solve", _broken_solve(mode))

@@ -586,14 +586,13 @@ def test_l2_solver_crash_is_our_error_not_not_certified(monkeypatch):
 
 
 @pytest.mark.parametrize("status", [cp.SOLVER_ERROR, cp.USER_LIMIT, cp.UNBOUNDED, cp.INFEASIBLE])
-def test_l2_unusable_or_false_status_is_our_error(status, monkeypatch):
+def test_l2_unusable_or_false_status_is_our_error(status, monkeypatch, injectable_cvxpy_status):
     calls = _l2_calls()
 
     def fake(self, *args, **kwargs):
-        self._status = status
+        self.injected_status = status
 
     monkeypatch.setattr(cp.Problem, "solve", fake)
-    monkeypatch.setattr(cp.Problem, "status", property(lambda self: self._status))
     for call in calls:  # INFEASIBLE: delta ||P_pq||_inf = 0.69 < 1 is certified, D = I works
         with pytest.raises(SolverError, match="solver="):
             call()
@@ -629,15 +628,15 @@ def test_scaled_norm_l2_checks_the_independent_bracket(monkeypatch):
 
 
 @pytest.mark.parametrize("status, value", [(cp.INFEASIBLE, None), (cp.OPTIMAL, -1.0)])
-def test_structured_lp_status_other_than_optimal_is_a_solver_error(monkeypatch, status, value):
+def test_structured_lp_status_other_than_optimal_is_a_solver_error(
+        monkeypatch, injectable_cvxpy_status, status, value):
     def broken(self, *args, **kwargs):
-        self._status = status
+        self.injected_status = status
         if value is not None:
             for v in self.variables():
                 v.save_value(np.full(v.shape, value))
 
     monkeypatch.setattr(cp.Problem, "solve", broken)
-    monkeypatch.setattr(cp.Problem, "status", property(lambda self: self._status))
     N = np.array([[0.1, 1.0], [1.0, 0.0]])
     with pytest.raises(SolverError, match="use method='perron'"):
         structured_beta(N, [[0], [1]], [[0], [1]], [1.0], method="lp")

@@ -451,20 +451,21 @@ def test_cvxpy_projection_outside_the_ball_is_a_solver_error(bad, monkeypatch):
 
 
 @pytest.mark.parametrize("mode", ["raise", "infeasible", "solver_error", "none", "inaccurate"])
-def test_cvxpy_projection_under_a_failing_solver_is_feasible_or_our_error(mode, monkeypatch):
+def test_cvxpy_projection_under_a_failing_solver_is_feasible_or_our_error(
+        mode, monkeypatch, injectable_cvxpy_status):
     real = cp.Problem.solve
 
     def solve(self, *args, **kwargs):
         if mode == "raise":
             raise cp.error.SolverError("injected solver crash")
         if mode in ("infeasible", "solver_error"):
-            self._status = cp.INFEASIBLE if mode == "infeasible" else cp.SOLVER_ERROR
+            self.injected_status = cp.INFEASIBLE if mode == "infeasible" else cp.SOLVER_ERROR
             return None
         result = real(self, *args, **kwargs)
         for v in self.variables():
             v.save_value(None if mode == "none" else v.value * 1.5)
         if mode == "inaccurate":
-            self._status = cp.OPTIMAL_INACCURATE
+            self.injected_status = cp.OPTIMAL_INACCURATE
         return result
 
     monkeypatch.setattr(cp.Problem, "solve", solve)
