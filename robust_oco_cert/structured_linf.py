@@ -335,6 +335,10 @@ def structured_beta(
         raise InputError(f"scales must be nonnegative; found {s.tolist()}")
     check_options(method, "method", ("perron", "lp"))
     margin = check_positive(margin, "margin")
+    if margin >= 1:
+        raise InputError(
+            f"margin must be in (0, 1) (beta = beta_sup (1 - margin)); found {margin!r}"
+        )
     solver = solver_name(solver)
     a = _aggregate(N, cb)
     s_full = np.append(s, 1.0)

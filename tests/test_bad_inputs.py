@@ -385,6 +385,8 @@ _LIMITS: list[tuple[str, Callable[[], Any], str]] = [
      lambda: roc.validate_certificate((0.9, 0.1), 0.15, beta=0.5, delta=0.5, n_random=10**12),
      "too large"),
     ("random_disturbance-seed-None", lambda: random_disturbance(10, seed=None), "explicitly"),
+    ("structured_beta-margin-1", lambda: roc.structured_linf.structured_beta(
+        NB.entrywise_upper, [[0], [1]], [[0], [1]], [1.0], margin=1.0), "margin must be in"),
     ("fit_uncertainty_weight-grid_points-None",
      lambda: roc.fit_uncertainty_weight(roc.lai_seiler().Delta, grid_points=None),
      "grid_points"),
