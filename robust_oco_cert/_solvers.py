@@ -35,8 +35,6 @@ def solver_name(solver: Any, *, allowed: tuple[str, ...] | None = None) -> str:
     InputError
         If ``solver`` is not a string, not in ``allowed`` or not installed for cvxpy.
     """
-    import cvxpy as cp
-
     if solver is None:
         solver = DEFAULT_SOLVER
     if not isinstance(solver, str):
@@ -44,11 +42,19 @@ def solver_name(solver: Any, *, allowed: tuple[str, ...] | None = None) -> str:
     name = solver.upper()
     if allowed is not None and name not in allowed:
         raise InputError(f"solver must be one of {allowed}; found {solver!r}")
-    if name not in cp.installed_solvers():
+    if name not in _installed_solvers():
         raise InputError(
-            f"solver {solver!r} is not installed for cvxpy; installed: {cp.installed_solvers()}"
+            f"solver {solver!r} is not installed for cvxpy; installed: {list(_installed_solvers())}"
         )
     return name
+
+
+@functools.cache
+def _installed_solvers() -> tuple[str, ...]:
+    """Return the solvers installed for cvxpy, asked once per process (cvxpy probes each)."""
+    import cvxpy as cp
+
+    return tuple(cp.installed_solvers())
 
 
 def solve(
