@@ -256,22 +256,27 @@ def test_project_rows_l1_matches_public_function():
 # -------------------------------------------------------------------------------- cvxpy path
 
 
-def test_cvxpy_problem_is_cached_and_not_recanonicalised():
+def _cached_problem(shape):
+    with projections._CVXPY_PROBLEMS.use(shape) as (problem, *_):
+        return problem
+
+
+def test_cvxpy_problem_is_cached_per_shape_and_parameterised():
+    # one problem per shape, built once, with the data as parameters (DPP: cvxpy reuses the
+    # canonicalisation when only the parameters change)
     rng = np.random.default_rng(4)
-    problem = projections._cvxpy_problem(3, 5)[0]
+    problem = _cached_problem((3, 5))
+    assert problem.is_dpp() and problem.parameters()
     V, beta = random_step(rng, (3, 5))
     project_linf_ball(V, beta, method="cvxpy")
-    program = problem._cache.param_prog
-    assert program is not None
     W, gamma = random_step(rng, (3, 5))
     out = project_linf_ball(W, gamma, method="cvxpy")
-    assert projections._cvxpy_problem(3, 5)[0] is problem
-    assert problem._cache.param_prog is program  # DPP: the canonicalisation was reused
+    assert _cached_problem((3, 5)) is problem and _cached_problem((5, 3)) is not problem
     np.testing.assert_allclose(out, project_rows_l1(W, gamma), atol=CVXPY_RTOL * np.abs(W).max())
 
 
 def test_cvxpy_failure_raises_our_error_from_cvxpys(monkeypatch):
-    problem = projections._cvxpy_problem(2, 2)[0]
+    problem = _cached_problem((2, 2))
 
     def failing_solve(*args, **kwargs):
         raise cp.error.SolverError("Solver 'CLARABEL' failed.")
@@ -416,3 +421,57 @@ def test_constraint_from_certificate_reads_both_norms():
 def test_project_refuses_unknown_method():
     with pytest.raises(InputError, match="method"):
         projections.project([[1.0]], 1.0, method="nearest")
+
+
+# --------------------------------------------------------------------------------------------
+# the cvxpy projection checks what the solver returns
+
+
+@pytest.mark.parametrize("bad", [np.nan, 3e12, -3.0])
+def test_cvxpy_projection_outside_the_ball_is_a_solver_error(bad, monkeypatch):
+    # a point the solver calls optimal but that is not finite or not in the ball would let a
+    # controller with projection="cvxpy" run gains its beta certificate does not cover
+    from robust_oco_cert import OCOController
+
+    real = cp.Problem.solve
+
+    def broken(self, *args, **kwargs):
+        real(self, *args, **kwargs)
+        for v in self.variables():
+            v.save_value(np.full(v.shape, bad))
+
+    monkeypatch.setattr(cp.Problem, "solve", broken)
+    V = np.array([[3.0, -1.0, 0.5], [0.2, 0.1, -0.1]])
+    with pytest.raises(SolverError, match="not in it"):
+        project_linf_ball(V, 1.0, method="cvxpy")
+    ctrl = OCOController((np.diag([0.5, 0.5, 0.5]), np.eye(3)[:, :2]), np.zeros((2, 3)), H=1,
+                         eta=1e-3, Q=np.eye(3), R=np.eye(2), beta=1.0, projection="cvxpy")
+    with pytest.raises(SolverError):
+        ctrl.project(V)
+
+
+@pytest.mark.parametrize("mode", ["raise", "infeasible", "solver_error", "none", "inaccurate"])
+def test_cvxpy_projection_under_a_failing_solver_is_feasible_or_our_error(
+        mode, monkeypatch, injectable_cvxpy_status):
+    real = cp.Problem.solve
+
+    def solve(self, *args, **kwargs):
+        if mode == "raise":
+            raise cp.error.SolverError("injected solver crash")
+        if mode in ("infeasible", "solver_error"):
+            self.injected_status = cp.INFEASIBLE if mode == "infeasible" else cp.SOLVER_ERROR
+            return None
+        result = real(self, *args, **kwargs)
+        for v in self.variables():
+            v.save_value(None if mode == "none" else v.value * 1.5)
+        if mode == "inaccurate":
+            self.injected_status = cp.OPTIMAL_INACCURATE
+        return result
+
+    monkeypatch.setattr(cp.Problem, "solve", solve)
+    V = np.array([[3.0, -1.0, 0.5], [0.2, 0.1, -0.1]])
+    try:
+        M = project_linf_ball(V, 1.0, method="cvxpy")
+    except SolverError:
+        return
+    assert np.all(np.isfinite(M)) and induced_inf_norm(M) <= 1.0 + 1e-9
