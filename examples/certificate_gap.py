@@ -19,7 +19,8 @@ For the realizations ``output`` and ``scaled`` of ``G(z) = 0.1/(z − 0.9)`` (th
 
 For ``H = 1`` it brackets the boundary of the FIR class from both sides: from above by the
 smallest β with a diverging *deterministic* sequence (``"periodic"`` and ``"greedy"`` families
-only, ``growth_tol = 1e-5``, so the witness' growth rate is barely positive), from below by a
+only; the witness's period rescaled to where its product has spectral radius exactly 1), from
+below by a
 common quadratic Lyapunov function ``P`` for all products of ``k = 3`` vertex matrices
 ``A_T ± β B_T C_T`` (an SDP solved by Clarabel, then *checked in floating point*: the computed
 smallest eigenvalues of ``P`` and of ``P − Πᵀ P Π`` are positive — not a rigorous certificate, no
@@ -30,8 +31,8 @@ It also validates the two certificates (at the certified β and at ``0.999 β*_k
 admissible sequence may diverge) and draws, per realization, the β sweep with all boundaries and
 the witness found at the adversarial boundary.
 
-Run: ``PYTHONPATH=. python examples/certificate_gap.py [outdir]`` (269 s measured on a shared
-2-core machine at load average 7 to 8); writes ``certificate_gap.png`` into ``outdir`` (default:
+Run: ``PYTHONPATH=. python examples/certificate_gap.py [outdir]`` (78 s measured on a shared
+2-core machine at load average 2.5 to 4); writes ``certificate_gap.png`` into ``outdir`` (default:
 ``robust_oco_cert_examples`` in the system's temporary directory) and prints Markdown tables.
 """
 
@@ -133,8 +134,7 @@ def study(name: str) -> dict[str, object]:
         out[f"fir{H}"] = validate_certificate(ex.plant, ex.K, beta=0.0, uncertainty=ex.Delta, H=H,
                                               **VALIDATE)
     out["sharp"] = validate_certificate(ex.plant, ex.K, beta=0.0, uncertainty=ex.Delta, T=6000,
-                                        families=("periodic", "greedy"), growth_tol=1e-5,
-                                        search_rtol=1e-4)
+                                        families=("periodic", "greedy"), search_rtol=1e-4)
     s = out["sharp"].search
     out["cqlf"] = cqlf_beta(ex.true_loop().T, s.upper if s and s.upper else 10.0)
     out["const"] = constant_boundary(ex.true_loop().T)
@@ -155,8 +155,8 @@ def fir_text(v: CertificateValidation) -> str:
     if s is None or s.upper is None:
         return "none found"
     w = s.witness
-    per = "" if w is None or w.period is None else f", period {w.period}"
-    rate = "" if w is None or w.exact_rate is None else f", exact rate {w.exact_rate:.2e}/step"
+    per = "" if w is None else f", period {w.period}"
+    rate = "" if w is None else f", exact rate {w.exact_rate:.2e}/step"
     fam = "" if w is None else f" ({w.family}{per}{rate})"
     return f"({s.lower:.5g}, {s.upper:.5g}]{fam}"
 
@@ -165,8 +165,8 @@ def val_text(v: CertificateValidation | None) -> str:
     if v is None:
         return "n/a"
     word = "passed" if v.passed else "FAILED"
-    return (f"{word}: {v.runs.n_runs} runs, 0 diverged, largest growth rate "
-            f"{v.runs.max_growth_rate:.3g}/step" if v.passed else
+    return (f"{word}: {v.runs.n_runs} runs, 0 diverged, largest exact rate "
+            f"{v.runs.max_exact_rate:.3g}/step" if v.passed else
             f"{word}: {int(v.runs.diverged.sum())} of {v.runs.n_runs} runs diverged")
 
 
@@ -188,7 +188,7 @@ def tables(results: list[dict[str, object]]) -> str:
         )
     lines += ["", "| realization | quadratic Lyapunov bound (products of length "
               f"{CQLF_PRODUCT_LENGTH}, checked in floating point) | smallest β with a diverging "
-              "deterministic sequence (growth_tol = 1e-5) | β*_known |", "|---|---|---|---|"]
+              "deterministic sequence (ρ(Π) = 1 of its period) | β*_known |", "|---|---|---|---|"]
     for r in results:
         lines.append(f"| {r['name']} | {r['cqlf']:.4g} | {fir_text(r['sharp'])} | "
                      f"{r['known']:.6g} |")
@@ -238,18 +238,17 @@ def plot(results: list[dict[str, object]], path: Path) -> None:
             t = np.arange(w.log_norm.size)
             axw.plot(t, w.log_norm / np.log(10.0), color="#2ca02c", lw=0.6, alpha=0.35,
                      label="every step")
-            if w.period is not None:
+            if w.period < w.log_norm.size // 2:
                 k = np.arange(w.log_norm.size - 1, -1, -w.period)[::-1]
                 axw.plot(t[k], w.log_norm[k] / np.log(10.0), color="#1b5e20", lw=1.4,
                          label="once per period")
                 axw.legend(fontsize=8, loc="lower right")
             axw.set_xlabel("time step t (homogeneous loop, d = 0)")
             axw.set_ylabel(r"$\log_{10}\|z_t\| / \|z_0\|$")
-            per = "" if w.period is None else f", period {w.period}"
-            axw.set_title(f"H = 1 witness at β = {w.beta:.4g}: {w.family}{per}, growth rate "
-                          f"{w.growth_rate:.2e}/step", fontsize=9)
+            axw.set_title(f"H = 1 witness at β = {w.beta:.4g}: {w.family}, period {w.period}, "
+                          f"exact rate {w.exact_rate:.2e}/step", fontsize=9)
             axw.grid(True, alpha=0.3)
-            if w.period is not None and w.period <= 200:
+            if w.period <= 200:
                 ins = axw.inset_axes([0.06, 0.55, 0.4, 0.38])
                 m = w.gains[-w.period:, 0, 0]
                 ins.step(np.arange(m.size + 1), np.append(m, m[-1]), where="post", color="k",

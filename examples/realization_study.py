@@ -210,7 +210,7 @@ def boundaries() -> str:
         s, w = v.search, v.search.witness if v.search else None
         fir = "none" if s is None or s.upper is None else (
             f"({s.lower:.4g}, {s.upper:.4g}] ({w.family if w else '?'}"
-            f"{'' if w is None or w.period is None else f', period {w.period}'})")
+            f"{'' if w is None else f', period {w.period}'})")
         u = study(B, "consistent", "before F", "state")
         lines.append(
             f"| {B:g} | {rep.beta:.4g} ({rep.status}) | {v.beta_known[0]:.4g} | {fir} | "

@@ -16,8 +16,8 @@ On the paper's Section V example (``output`` realization) this script
    certificate is against this gain class);
 4. runs the actual OCO controller at the certified known-Delta ``beta`` with ``simulate``.
 
-Run headless: ``python examples/validate_certificate.py [DIR]`` (48 s measured on a shared
-2-core machine at load average 10); writes ``validate_certificate.png`` into ``DIR`` (default:
+Run headless: ``python examples/validate_certificate.py [DIR]`` (11 s measured on a shared
+2-core machine at load average 2.5); writes ``validate_certificate.png`` into ``DIR`` (default:
 ``robust_oco_cert_examples`` in the system's temporary directory).
 """
 
@@ -73,19 +73,18 @@ def main(argv: list[str] | None = None) -> int:
         ok &= v.passed
         print(f"\n{name}: beta = {v.beta:.6g}, {v.runs.n_runs} adversarial runs, "
               f"{int(v.runs.diverged.sum())} diverged -> passed = {v.passed}")
-        print(f"  largest growth rate at beta: {v.runs.max_growth_rate:.4g} per step "
-              f"({v.runs.most_destabilising_family})")
+        print(f"  largest exact rate at beta: {v.runs.max_exact_rate:.4g} per step "
+              f"({v.runs.most_destabilising_family}); observed growth at most "
+              f"{v.runs.max_growth_rate:.4g}")
         s = v.search
         if s is not None and s.upper is not None:
-            print(f"  smallest diverging beta found: {s.upper:.6g} "
-                  f"({s.upper / v.beta:.3g} x the certified value)")
+            print(f"  smallest diverging beta found: {s.upper:.9g} "
+                  f"({s.upper / v.beta:.3g} x the certified value; rho(product) = 1 in "
+                  f"[{s.marginal:.9g}, {s.upper:.9g}])")
             w = s.witness
-            exact = ("" if w.period is None else
-                     f";\n           its repeating part (period {w.period}) grows by exactly "
-                     f"{w.exact_rate:.4g} per step")
             print(f"  witness: gains of the {w.family} family ({w.label}) on the '{w.plant}' "
-                  f"plant\n           grow the loop by {w.growth_rate:.4g} per step (natural "
-                  f"log of the state norm){exact}")
+                  f"plant;\n           its period ({w.period} steps) repeated grows the loop by "
+                  f"exactly {w.exact_rate:.4g} per step at beta = {w.beta:.6g}")
         else:
             print("  no diverging beta found up to the search limit")
 
@@ -96,18 +95,18 @@ def main(argv: list[str] | None = None) -> int:
 
     fig, axes = plt.subplots(1, 2, figsize=(10.0, 3.6), layout="constrained")
     for ax, (name, v) in zip(axes, cases.items(), strict=True):
-        tested = [(v.beta, v.runs.max_growth_rate)]
+        tested = [(v.beta, v.runs.max_exact_rate)]
         tested += [(b, g) for b, g, _ in (v.search.evaluations if v.search else ())]
         ev = np.array(tested)
         order = np.argsort(ev[:, 0])
         ax.plot(ev[order, 0], ev[order, 1], "o-", ms=4, lw=1.2, label="worst adversarial run")
-        ax.axhline(v.runs.growth_tol, color="C3", lw=1, ls="--", label="divergence threshold")
+        ax.axhline(0.0, color="C3", lw=1, ls="--", label="rho(period product) = 1")
         ax.axvline(v.beta, color="C2", lw=1.5, label=f"certified beta = {v.beta:.3g}")
         if v.search is not None and v.search.upper is not None:
             ax.axvline(v.search.upper, color="C3", lw=1.2, ls=":",
                        label=f"diverges from beta = {v.search.upper:.3g}")
         ax.set_xlabel(r"$\beta$")
-        ax.set_ylabel("growth rate of the loop state (per step)")
+        ax.set_ylabel("exact rate log rho(product) / period")
         ax.set_title(name, fontsize=10)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc="upper left")

@@ -44,15 +44,23 @@ Families of adversarial sequences (:data:`FAMILIES`); all satisfy ``‖M_t‖_{�
     or ``P`` = the observability Gramian of the window (energy of the future ``ŵ`` if the gain
     were switched off).
 
-Divergence criterion. Every run starts from a seeded random unit initial state with ``d = 0``;
+Divergence verdict. Every run starts from a seeded random unit initial state with ``d = 0``;
 the state is renormalised at each step (exactly — the loop is linear and every family is
-scale-invariant), so there is no overflow, and ``log ‖z_t‖`` is accumulated. The growth-rate
-estimate is the least-squares slope of ``log ‖z_t‖`` over the second half of the horizon (natural
-log per step). A run **diverges** if that slope exceeds ``growth_tol`` (default
-:data:`GROWTH_TOL`). An exponentially growing homogeneous response of the loop means it is not
-exponentially stable, and then a bounded disturbance entering through ``B`` excites the growing
-mode (generically; for an LTV loop stability is uniform exponential stability). A run whose
-slope is at most ``growth_tol`` is *not* a proof of stability — only of having found nothing.
+scale-invariant), so there is no overflow, and ``log ‖z_t‖`` is accumulated. Two rates are
+reported per run:
+
+* the **observed** growth rate, the least-squares slope of ``log ‖z_t‖`` over the second half
+  of the horizon (natural log per step) — a simulation statistic, never a verdict;
+* the **exact** rate ``log ρ(Π)/p`` of an explicit periodic admissible sequence taken from the
+  run: one period of the pattern for the periodic runs (``"bang_bang"`` square waves and
+  constants, ``"periodic"``), and for every other run (random, switching, feedback) its gains
+  over the second half of the horizon, ``p = T − ⌊T/2⌋``, repeated periodically.
+
+A run **diverges** if its exact rate exceeds ``log(1 + m)`` with the rounding margin
+``m`` = :data:`robust_oco_cert.jsr.WITNESS_MARGIN`: repeating its period makes the loop grow
+exponentially (``ρ(Π) > 1``), whatever the horizon simulated. A run that does not diverge is
+*not* a proof of stability — only of having found nothing; a proof is
+:func:`robust_oco_cert.boundary.stability_boundary`.
 
 References
 ----------
@@ -71,6 +79,7 @@ from typing import Any
 
 import numpy as np
 
+from .jsr import WITNESS_MARGIN, RunningProduct, product_rate
 from .lft import DeltaLoop
 from .norms import NormBound, linf_induced_norm
 from .systems import DiscreteSystem, markov
@@ -78,20 +87,18 @@ from .systems import DiscreteSystem, markov
 __all__ = [
     "DWELLS",
     "FAMILIES",
-    "GROWTH_TOL",
     "HALF_PERIODS",
     "AugmentedLoop",
     "augment_loop",
-    "find_period",
+    "diverging",
     "make_families",
-    "product_rate",
+    "period_rate",
     "run_families",
+    "run_periods",
 ]
 
 #: Adversarial families, in the order their runs are stored.
 FAMILIES: tuple[str, ...] = ("random", "bang_bang", "vertex", "periodic", "impulse", "greedy")
-#: Default divergence threshold on the growth-rate estimate (natural log per step).
-GROWTH_TOL = 1e-3
 #: Dwell times (steps between redraws) cycled through by the random and switching families.
 DWELLS: tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64)
 #: Half-periods of the bang-bang square waves.
@@ -274,15 +281,18 @@ class _Cyclic(_OpenLoop):
 
     def __init__(
         self, name: str, labels: list[str], patterns: np.ndarray, period: np.ndarray,
-        exact_rate: np.ndarray | None = None,
     ) -> None:
         super().__init__(name, labels)
         self.patterns, self.period = patterns, period
-        self.exact_rate = exact_rate
 
     def block(self, t0: int, L: int, rng: np.random.Generator) -> np.ndarray:
         idx = (t0 + np.arange(L))[None, :] % self.period[:, None]
         return self.patterns[np.arange(self.n)[:, None], idx]
+
+    def rates(self, loop: AugmentedLoop) -> np.ndarray:
+        """Exact rate ``log ρ(Π)/p`` of one period of each run."""
+        return np.array([period_rate(loop, self.patterns[r, :p])
+                         for r, p in enumerate(self.period)])
 
 
 class _Impulse:
@@ -385,8 +395,7 @@ def _periodic(
     for r, (_, seq) in enumerate(chosen):
         patterns[r, : len(seq)] = beta * V[list(seq)]
         labels.append(f"period {len(seq)}, vertices {list(seq)}")
-    return _Cyclic("periodic", labels, patterns, period,
-                   exact_rate=np.array([c[0] for c in chosen]))
+    return _Cyclic("periodic", labels, patterns, period)
 
 
 def _primitive_rotation(seq: tuple[int, ...]) -> tuple[int, ...]:
@@ -474,10 +483,12 @@ def _slope(c: np.ndarray) -> np.ndarray:
 def run_families(
     loop: AugmentedLoop, fams: list[Any], T: int, rng: np.random.Generator,
     record: int | None = None,
-) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """Simulate every run of ``fams``; return growth rates (and the gains/log-norms of ``record``).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Simulate every run of ``fams`` (module docstring).
 
-    Open-loop families first (in order), then feedback families, each a contiguous row block.
+    Returns the observed growth rates, the exact rates, and the gains and log-norms of run
+    ``record``. Open-loop families first (in order), then feedback families, each a contiguous
+    row block.
     """
     open_f = [f for f in fams if not f.feedback]
     fb_f = [f for f in fams if f.feedback]
@@ -494,6 +505,7 @@ def run_families(
     M = np.zeros((nb, nu, nw))
     rec = None if record is None else np.empty((T, nu, nw))
     eye, implicit = np.eye(nu), loop.implicit
+    tail = RunningProduct(nz, nb)  # the second half of every run, as one period
     with np.errstate(divide="ignore", invalid="ignore"):
         for t0 in range(0, T, _CHUNK):
             L = min(_CHUNK, T - t0)
@@ -510,33 +522,41 @@ def run_families(
                 if implicit:
                     u = np.linalg.solve(eye - M @ loop.Dz, u[:, :, None])[:, :, 0]
                 z = z @ AzT + u @ BzT
+                if t >= T // 2:
+                    tail.push(loop.closed(M))
                 r = np.sqrt(np.einsum("bi,bi->b", z, z))
                 logs[:, t] = np.log(r)
                 z = np.where(r[:, None] > 0.0, z / np.where(r > 0.0, r, 1.0)[:, None], 0.0)
                 if rec is not None:
                     rec[t] = M[record]
+    exact = tail.log_rate()
+    row = 0
+    for f in open_f:  # periodic runs: the exact rate of one period of their own pattern
+        if isinstance(f, _Cyclic):
+            exact[row:row + f.n] = f.rates(loop)
+        row += f.n
     c = np.cumsum(logs, axis=1)
-    return _slope(c), rec, (None if record is None else c[record])
+    return _slope(c), exact, rec, (None if record is None else c[record])
 
 
-def find_period(gains: np.ndarray, max_period: int) -> int | None:
-    """Smallest ``p`` such that the second half of ``gains`` is exactly ``p``-periodic."""
-    g = gains[gains.shape[0] // 2:].reshape(-1, gains[0].size)
-    for p in range(1, min(max_period, g.shape[0] // 3) + 1):
-        if np.array_equal(g[p:], g[:-p]):
-            return p
-    return None
+def run_periods(fams: list[Any], T: int) -> np.ndarray:
+    """Period ``p`` of the sequence each run's exact rate is about (rows as :func:`run_families`).
+
+    The pattern's period for the periodic runs, ``T − ⌊T/2⌋`` (the second half) for the others;
+    the sequence is the run's last ``p`` gains, repeated.
+    """
+    out = [f.period if isinstance(f, _Cyclic) else np.full(f.n, T - T // 2)
+           for f in fams if not f.feedback]
+    out += [np.full(f.n, T - T // 2) for f in fams if f.feedback]
+    return np.concatenate(out).astype(int)
 
 
-def product_rate(loop: AugmentedLoop, gains: np.ndarray) -> float:
-    """``log ρ(Φ(M_{p-1}) ⋯ Φ(M_0)) / p`` for one period ``gains`` (rescaled, no overflow)."""
-    P, scale = np.eye(loop.nz), 0.0
-    for Phi in loop.closed(gains):
-        P = Phi @ P
-        nrm = float(np.abs(P).max())
-        if nrm == 0.0:
-            return -math.inf
-        P /= nrm
-        scale += math.log(nrm)
-    rho = float(np.abs(np.linalg.eigvals(P)).max())
-    return -math.inf if rho == 0.0 else (math.log(rho) + scale) / gains.shape[0]
+def diverging(exact_rate: np.ndarray) -> np.ndarray:
+    """Return which exact rates prove divergence, ``log ρ(Π)/p > log(1 + WITNESS_MARGIN)``."""
+    return np.asarray(exact_rate) > math.log1p(WITNESS_MARGIN)
+
+
+def period_rate(loop: AugmentedLoop, gains: np.ndarray) -> float:
+    """``log ρ(Φ(M_{p-1}) ⋯ Φ(M_0)) / p`` for one period ``gains`` of shape ``(p, nu, nw)``."""
+    rho = product_rate(loop.closed(gains), range(gains.shape[0]))
+    return math.log(rho) if rho > 0.0 else -math.inf

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,6 +43,7 @@ import numpy as np
 from ._validation import check_count, check_positive, read_only
 from .exceptions import InputError, NumericalError
 from .jsr import (
+    WITNESS_MARGIN,
     PolytopeNorm,
     QuadraticNorm,
     best_products,
@@ -56,6 +58,7 @@ from .systems import as_plant
 __all__ = [
     "SwitchedLoop",
     "switched_loop",
+    "marginal_beta",
     "ConstantGainSearch",
     "StabilityBoundary",
     "stability_boundary",
@@ -63,8 +66,6 @@ __all__ = [
 
 #: Relative gap between the witness ``β`` and the certified one that is aimed at by default.
 DEFAULT_RTOL = 1e-6
-#: Margin by which the witness rate must exceed 1 (covers the rounding of one eigenvalue).
-_WITNESS_MARGIN = 1e-10
 #: The quadratic norm is asked for ``max ‖Φ(V)‖_P ≤ 1 − this``.
 _QUAD_MARGIN = 1e-7
 #: Relative width at which the bisection of the certified end stops (when the first attempt,
@@ -386,20 +387,53 @@ class StabilityBoundary:
 # --------------------------------------------------------------------------------------------
 # algorithm
 # --------------------------------------------------------------------------------------------
-def _crossing(loop: SwitchedLoop, seq: tuple[int, ...], lo: float, hi: float) -> float:
-    """Bisect ``ρ(Π_seq(β))^{1/p} = 1 + margin`` on ``[lo, hi]``; returns the upper end."""
-    def rate(b: float) -> float:
-        return product_rate(loop.vertices(b), seq)
+def marginal_beta(rate: Callable[[float], float], lo: float, hi: float) -> tuple[float, float]:
+    """Bracket a ``β`` where a periodic sequence becomes marginal, ``ρ(Π(β))^{1/p} = 1``.
 
+    ``rate(β)`` is ``ρ(Π(β))^{1/p}`` of one fixed periodic gain sequence scaled to ``β``. The
+    bisection keeps ``rate(lo) ≤ 1 + m < rate(hi)`` (``m`` = :data:`~robust_oco_cert.jsr.
+    WITNESS_MARGIN`) and stops at the resolution of floating point.
+
+    Parameters
+    ----------
+    rate : callable
+        ``β ↦ ρ(Π(β))^{1/p}``, continuous.
+    lo, hi : float
+        ``rate(lo) ≤ 1 + m < rate(hi)`` (not checked at ``lo``; ``rate(hi)`` is).
+
+    Returns
+    -------
+    (float, float)
+        ``(lo, hi)``: the sequence diverges at ``hi`` (``rate(hi) > 1 + m``), and ``ρ = 1``
+        at some ``β`` in ``[lo, hi + rounding]``.
+
+    Raises
+    ------
+    InputError
+        If ``rate(hi) ≤ 1 + m``.
+
+    Examples
+    --------
+    >>> lo, hi = marginal_beta(lambda b: 0.5 + b, 0.0, 2.0)
+    >>> round(hi, 9), hi - lo < 1e-15
+    (0.5, True)
+    """
+    if not rate(hi) > 1.0 + WITNESS_MARGIN:
+        raise InputError(f"rate(hi) must exceed 1 + {WITNESS_MARGIN:g} at hi = {hi!r}")
     for _ in range(200):
         if hi - lo <= 4e-16 * hi:
             break
         mid = 0.5 * (lo + hi)
-        if rate(mid) > 1.0 + _WITNESS_MARGIN:
+        if rate(mid) > 1.0 + WITNESS_MARGIN:
             hi = mid
         else:
             lo = mid
-    return hi
+    return lo, hi
+
+
+def _crossing(loop: SwitchedLoop, seq: tuple[int, ...], lo: float, hi: float) -> float:
+    """Upper end of :func:`marginal_beta` for the vertex sequence ``seq`` of ``loop``."""
+    return marginal_beta(lambda b: product_rate(loop.vertices(b), seq), lo, hi)[1]
 
 
 def _greedy_cycle(A: np.ndarray, R: np.ndarray, steps: int, rng: np.random.Generator,
@@ -461,7 +495,7 @@ def _find_witness(
     lo = 0.0
     while True:
         rate, seq = _best_candidate(loop.vertices(b), weights, max_length, rng)
-        if rate > 1.0 + _WITNESS_MARGIN:
+        if rate > 1.0 + WITNESS_MARGIN:
             break
         lo = b
         if b >= beta_max:
@@ -470,7 +504,7 @@ def _find_witness(
     hi = _crossing(loop, seq, lo, b)
     for _ in range(20):  # improve: a better product at the crossing lowers it
         rate, s2 = _best_candidate(loop.vertices(hi * (1 - 1e-9)), weights, max_length, rng)
-        if rate <= 1.0 + _WITNESS_MARGIN:
+        if rate <= 1.0 + WITNESS_MARGIN:
             break
         seq, hi = s2, _crossing(loop, s2, 0.0, hi * (1 - 1e-9))
     return hi, seq

@@ -61,11 +61,16 @@ __all__ = [
     "jsr",
     "product",
     "product_rate",
+    "RunningProduct",
+    "WITNESS_MARGIN",
     "best_products",
     "polytope_norm",
     "quadratic_norm",
 ]
 
+#: Margin by which ``ρ(Π)^{1/k}`` must exceed 1 before a product is called diverging (covers
+#: the rounding of the rescaled product and of one eigenvalue computation).
+WITNESS_MARGIN = 1e-10
 #: Upper-bound methods of :func:`jsr`.
 METHODS: tuple[str, ...] = ("auto", "polytope", "quadratic")
 #: Unit roundoff of IEEE double precision.
@@ -138,16 +143,57 @@ def product_rate(matrices: Any, sequence: Sequence[int]) -> float:
     """
     A = _as_family(matrices)
     seq = _check_sequence(sequence, A.shape[0])
-    P, log_scale = np.eye(A.shape[1]), 0.0
+    acc = RunningProduct(A.shape[1])
     for s in seq:
-        P = A[s] @ P
-        nrm = float(np.abs(P).max())
-        if nrm == 0.0:
-            return 0.0
-        P /= nrm
-        log_scale += math.log(nrm)
-    rho = float(np.abs(np.linalg.eigvals(P)).max())
-    return 0.0 if rho == 0.0 else math.exp((math.log(rho) + log_scale) / len(seq))
+        acc.push(A[s][None])
+    return math.exp(float(acc.log_rate()[0]))
+
+
+class RunningProduct:
+    """Products ``Π_b = F_k^{(b)} ⋯ F_1^{(b)}`` of a batch, built one factor at a time.
+
+    Each product is held as ``P_b exp(s_b)`` with ``max |P_b| = 1`` (no overflow);
+    :meth:`log_rate` returns ``log ρ(Π_b) / k``, the growth rate per factor of the periodic
+    sequence that repeats the ``k`` factors pushed.
+
+    Parameters
+    ----------
+    n : int
+        Size of the square factors.
+    batch : int, optional
+        Number of products kept side by side.
+
+    Examples
+    --------
+    >>> acc = RunningProduct(2)
+    >>> for F in ([[1.0, 1.0], [0.0, 1.0]], [[1.0, 0.0], [1.0, 1.0]]):
+    ...     acc.push(np.array([F]))
+    >>> round(float(np.exp(acc.log_rate()[0])), 10)
+    1.6180339887
+    """
+
+    def __init__(self, n: int, batch: int = 1) -> None:
+        self.P = np.tile(np.eye(n), (batch, 1, 1))
+        self.log_scale = np.zeros(batch)
+        self.k = 0
+
+    def push(self, F: np.ndarray) -> None:
+        """Multiply every product by its next factor, ``F`` of shape ``(batch, n, n)``."""
+        P = F @ self.P
+        s = np.abs(P).max(axis=(1, 2))
+        with np.errstate(divide="ignore"):
+            self.log_scale = self.log_scale + np.log(s)
+        self.P = P / np.where(s > 0, s, 1.0)[:, None, None]
+        self.k += 1
+
+    def log_rate(self) -> np.ndarray:
+        """``log ρ(Π_b) / k`` per product (``-inf`` for a nilpotent or zero product)."""
+        if self.k == 0:
+            raise InputError("no factor was pushed: the product is the identity")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rho = np.abs(np.linalg.eigvals(self.P)).max(axis=1)
+            out = (np.log(rho) + self.log_scale) / self.k
+        return np.where(np.isneginf(self.log_scale) | (rho == 0.0), -np.inf, out)
 
 
 def _check_sequence(sequence: Sequence[int], m: int) -> tuple[int, ...]:

@@ -6,17 +6,21 @@ tries to break that claim: it closes the loop of :func:`robust_oco_cert.lft.clos
 (``Δ`` absorbed, ``T = T_{ŵ←u^{oco}}``) with adversarial sequences of the class the OCO
 controller can produce — an ``H``-tap FIR with time-varying coefficients,
 ``u^{oco}_t = Σ_{i=0}^{H-1} M_t^{[i]} ŵ_{t−i}`` (eq. oco-control), memoryless when ``H = 1`` — and
-measures whether any of them diverges. Above the boundary it searches for the smallest β at which
-one does, and reports the witness.
+looks for one that diverges. Above the certified β it searches for the smallest β at which one
+does, and reports the witness.
+
+Verdicts are exact: a run *diverges* when the periodic admissible sequence taken from it (one
+period of its pattern, or its gains over the second half of the horizon, repeated) has a
+one-period product with spectral radius ``ρ(Π) > 1``; the simulated growth rate is reported as
+observed only. The smallest diverging β of the search is where the witness's periodic product
+becomes marginal, ``ρ(Π(β)) = 1``, bracketed by bisection
+(:func:`robust_oco_cert.boundary.marginal_beta`). Finding no divergence proves nothing;
+:func:`robust_oco_cert.boundary.stability_boundary` certifies stability for a known ``Δ``.
 
 The adversarial families and the augmented loop are in :mod:`robust_oco_cert.adversaries`,
 the result types in :mod:`robust_oco_cert.validation_results`; the references (Khammash &
 Pearson on the ℓ∞ small-gain boundary, Jungers on the joint spectral radius) are in
 :mod:`robust_oco_cert.adversaries`.
-
-Near the boundary the growth rate tends to zero, so the smallest diverging β of the search lies
-*above* the boundary; :func:`robust_oco_cert.boundary.stability_boundary` brackets the exact
-boundary of a known ``Δ`` (certified end and a witness with spectral radius ``> 1``).
 """
 
 from __future__ import annotations
@@ -31,15 +35,16 @@ from ._validation import check_nonnegative, check_options, check_positive, read_
 from .adversaries import (
     DWELLS,
     FAMILIES,
-    GROWTH_TOL,
     HALF_PERIODS,
     AugmentedLoop,
     augment_loop,
-    find_period,
+    diverging,
     make_families,
-    product_rate,
+    period_rate,
     run_families,
+    run_periods,
 )
+from .boundary import marginal_beta
 from .exceptions import InputError
 from .lft import Estimator, Interconnection, build_lft, closed_loop_with_delta
 from .oco import MAX_H
@@ -47,7 +52,6 @@ from .validation_results import AdversarialRuns, BoundarySearch, CertificateVali
 
 __all__ = [
     "FAMILIES",
-    "GROWTH_TOL",
     "DWELLS",
     "HALF_PERIODS",
     "AdversarialRuns",
@@ -74,40 +78,37 @@ class _Evaluator:
 
     def __init__(
         self, loops: list[AugmentedLoop], families: tuple[str, ...], T: int, n_random: int,
-        n_periodic: int, max_products: int, growth_tol: float, seed: int,
+        n_periodic: int, max_products: int, seed: int,
     ) -> None:
         self.loops, self.families, self.T = loops, families, T
         self.n_random, self.n_periodic, self.max_products = n_random, n_periodic, max_products
-        self.growth_tol, self.seed = growth_tol, seed
+        self.seed = seed
 
     def _families(self, k: int, loop: AugmentedLoop, beta: float, rng: np.random.Generator
                   ) -> list[Any]:
-        return make_families(loop, beta, self.families, self.n_random, self.n_periodic,
+        fams = make_families(loop, beta, self.families, self.n_random, self.n_periodic,
                              self.max_products, rng)
-
-    @staticmethod
-    def _ordered(fams: list[Any]) -> list[Any]:
         return [f for f in fams if not f.feedback] + [f for f in fams if f.feedback]
 
     def runs(self, beta: float) -> AdversarialRuns:
-        plant, family, label, rates, exact = [], [], [], [], []
+        plant, family, label, rates, exact, period = [], [], [], [], [], []
         for k, loop in enumerate(self.loops):
             rng = np.random.default_rng([self.seed, k])
-            fams = self._ordered(self._families(k, loop, beta, rng))
-            r, _, _ = run_families(loop, fams, self.T, rng)
+            fams = self._families(k, loop, beta, rng)
+            r, ex, _, _ = run_families(loop, fams, self.T, rng)
             rates.append(r)
+            exact.append(ex)
+            period.append(run_periods(fams, self.T))
             for f in fams:
                 plant += [loop.name] * f.n
                 family += [f.name] * f.n
                 label += list(f.labels)
-                ex = getattr(f, "exact_rate", None)
-                exact.append(np.full(f.n, np.nan) if ex is None else ex)
-        g = np.concatenate(rates)
+        ex = np.concatenate(exact)
         return AdversarialRuns(
             beta=beta, plant=tuple(plant), family=tuple(family), label=tuple(label),
-            growth_rate=read_only(g), exact_rate=read_only(np.concatenate(exact)),
-            diverged=read_only(g > self.growth_tol, dtype=None), growth_tol=self.growth_tol,
-            T=self.T,
+            growth_rate=read_only(np.concatenate(rates)), exact_rate=read_only(ex),
+            period=read_only(np.concatenate(period), dtype=None),
+            diverged=read_only(diverging(ex), dtype=None), T=self.T,
         )
 
     def witness(self, runs: AdversarialRuns) -> Witness:
@@ -117,16 +118,31 @@ class _Evaluator:
         offset = runs.plant.index(runs.plant[w])
         loop = self.loops[k]
         rng = np.random.default_rng([self.seed, k])
-        fams = self._ordered(self._families(k, loop, runs.beta, rng))
-        rate, rec, logn = run_families(loop, fams, self.T, rng, record=w - offset)
+        fams = self._families(k, loop, runs.beta, rng)
+        rate, _, rec, logn = run_families(loop, fams, self.T, rng, record=w - offset)
         assert rec is not None and logn is not None
-        p = find_period(rec, self.T // 6)
-        ex = None if p is None else product_rate(loop, rec[self.T - p:])
+        p = int(runs.period[w])
         return Witness(
             beta=runs.beta, plant=runs.plant[w], family=runs.family[w], label=runs.label[w],
-            growth_rate=float(rate[w - offset]), period=p, exact_rate=ex, gains=read_only(rec),
+            growth_rate=float(rate[w - offset]), period=p,
+            exact_rate=period_rate(loop, rec[self.T - p:]), gains=read_only(rec),
             log_norm=read_only(logn),
         )
+
+    def marginal(self, witness: Witness) -> tuple[float, float]:
+        """Bracket the ``β`` at which the witness's period, rescaled, has ``ρ(Π) = 1``.
+
+        Every family's gains are ``β`` times a sequence of unit norm, so the witness's period
+        scaled to ``b`` is admissible at ``b``; at ``b = 0`` the product is a power of the
+        stable baseline loop.
+        """
+        loop = self.loops[[lp.name for lp in self.loops].index(witness.plant)]
+        unit = witness.period_gains / witness.beta
+
+        def rate(b: float) -> float:
+            return math.exp(period_rate(loop, b * unit))
+
+        return marginal_beta(rate, 0.0, witness.beta)
 
 
 def _search(
@@ -141,7 +157,7 @@ def _search(
             cache[b] = ev.runs(b)
         r = cache[b]
         w = r.worst
-        evals.append((b, r.max_growth_rate, f"{r.family[w]}: {r.label[w]}"))
+        evals.append((b, r.max_exact_rate, f"{r.family[w]}: {r.label[w]}"))
         return r
 
     lo, hi = 0.0, None
@@ -164,15 +180,18 @@ def _search(
                 break
             lo = b
     if hi is None:
-        return BoundarySearch(lower=lo, upper=None, witness=None, evaluations=tuple(evals),
-                              beta_max=beta_max)
+        return BoundarySearch(lower=lo, upper=None, marginal=None, witness=None,
+                              evaluations=tuple(evals), beta_max=beta_max)
     while hi - lo > rtol * hi:
         mid = 0.5 * (lo + hi)
         if run(mid).any_diverged:
             hi = mid
         else:
             lo = mid
-    return BoundarySearch(lower=lo, upper=hi, witness=ev.witness(cache[hi]),
+    witness = ev.witness(cache[hi])
+    m_lo, m_hi = ev.marginal(witness)
+    lower = max([b for b, c in cache.items() if not c.any_diverged and b < m_hi], default=0.0)
+    return BoundarySearch(lower=lower, upper=m_hi, marginal=m_lo, witness=witness,
                           evaluations=tuple(evals), beta_max=beta_max)
 
 
@@ -199,7 +218,6 @@ def validate_certificate(
     max_products: int = 4096,
     families: Sequence[str] = FAMILIES,
     seed: int | np.random.Generator = 0,
-    growth_tol: float = GROWTH_TOL,
     search_above: bool = True,
     beta_max: float | None = None,
     search_rtol: float = 2e-3,
@@ -244,14 +262,15 @@ def validate_certificate(
         Subset of :data:`FAMILIES`.
     seed : int or numpy.random.Generator, optional
         Source of randomness (a Generator is drawn from once); equal seeds give equal results.
-    growth_tol : float, optional
-        Divergence threshold on the growth rate (module docstring).
     search_above : bool, optional
         Also search for the smallest diverging β. The search starts at
         ``max(beta, 1/upper(‖T‖))`` — below the certified lower end of ``β*_known`` the
         small-gain theorem rules out every destabilising operator — sweeps up by factors of 1.5
         until a run diverges (or down, should one diverge at the start, which would contradict
-        the small-gain theorem), then bisects.
+        the small-gain theorem), then bisects to ``search_rtol``. The witness's period is then
+        rescaled down to where its product becomes marginal, ``ρ(Π(β)) = 1`` (bisection to
+        rounding): ``search.upper`` is the smallest β found at which an admissible periodic
+        sequence diverges.
     beta_max : float, optional
         Largest β the search tests; default ``20 max(beta, 1/‖T‖_{∞→∞})``.
     search_rtol : float, optional
@@ -261,7 +280,10 @@ def validate_certificate(
         plant behind a :class:`~robust_oco_cert.safety_filter.SafetyFilter` at ``beta``, with a
         seeded uniform disturbance in ``[−1, 1]`` for ``T`` steps, through
         :func:`robust_oco_cert.simulate.simulate` (``learner_runs``). Their ``H`` must be the
-        ``H`` validated and their plant the nominal plant.
+        ``H`` validated and their plant the nominal plant. Their gains adapt to the run, so
+        what the simulation shows is observed (``observed_diverged``, the simulator's
+        threshold); the verdict ``diverged`` is exact, on the filtered gains of the second
+        half of the run repeated periodically (``exact_rate`` as for the families).
 
     Returns
     -------
@@ -293,7 +315,6 @@ def validate_certificate(
     max_products = _check_int(max_products, "max_products", 1, MAX_PRODUCTS)
     if not isinstance(search_above, bool):
         raise InputError(f"search_above must be True or False; found {search_above!r}")
-    growth_tol = check_positive(growth_tol, "growth_tol")
     search_rtol = check_positive(search_rtol, "search_rtol")
     fams = tuple(families) if not isinstance(families, str) else (families,)
     if not fams:
@@ -327,9 +348,9 @@ def validate_certificate(
         seed_int = int(seed.integers(0, 2**63 - 1))
     else:
         seed_int = _check_int(seed, "seed", 0)
-    learner_runs = _learner_runs(controllers, lft, plants, beta, H, T, seed_int)
     loops = [augment_loop(name, closed_loop_with_delta(lft, D), H) for name, D in plants]
-    ev = _Evaluator(loops, fams, T, n_random, n_periodic, max_products, growth_tol, seed_int)
+    learner_runs = _learner_runs(controllers, lft, plants, loops, beta, H, T, seed_int)
+    ev = _Evaluator(loops, fams, T, n_random, n_periodic, max_products, seed_int)
     at_beta = ev.runs(beta)
     witness = ev.witness(at_beta) if at_beta.any_diverged else None
     search = None
@@ -349,7 +370,7 @@ def validate_certificate(
 
 def _learner_runs(
     controllers: Sequence[Any], lft: Interconnection, plants: list[tuple[str, Any]],
-    beta: float, H: int, T: int, seed: int,
+    loops: list[AugmentedLoop], beta: float, H: int, T: int, seed: int,
 ) -> tuple[dict[str, Any], ...]:
     """Each controller behind a safety filter at ``beta`` on each plant (shared simulator)."""
     from .learners import DisturbanceController
@@ -369,9 +390,12 @@ def _learner_runs(
                              "than the validated loop")
         safe = SafetyFilter(beta, H).wrap(c)
         d = random_disturbance(T, seed=seed + k, scale=1.0, nu=lft.nu)
-        for name, D in plants:
+        for (name, D), loop in zip(plants, loops, strict=True):
             tr = simulate(safe, uncertainty=D, disturbance=d)
-            out.append({"controller": repr(c), "plant": name, "diverged": tr.diverged,
-                        "peak_state": tr.peak_state,
+            end = T if tr.diverged_at is None else max(tr.diverged_at, 1)
+            ex = period_rate(loop, tr.gains[end // 2:end])
+            out.append({"controller": repr(c), "plant": name,
+                        "diverged": bool(diverging(np.array([ex]))[0]), "exact_rate": ex,
+                        "observed_diverged": tr.diverged, "peak_state": tr.peak_state,
                         "max_gain_norm": float(np.nanmax(np.abs(tr.gains).sum(axis=2)))})
     return tuple(out)

@@ -2,7 +2,9 @@
 
 :class:`AdversarialRuns` (every run of every family), :class:`Witness` (a diverging gain
 sequence), :class:`BoundarySearch` (the smallest diverging β found) and
-:class:`CertificateValidation` (all of it for one β).
+:class:`CertificateValidation` (all of it for one β). Verdicts (``diverged``, ``passed``) rest
+on exact spectral radii of periodic products; growth rates from the simulation are observed
+only (:mod:`robust_oco_cert.adversaries`).
 """
 
 from __future__ import annotations
@@ -30,13 +32,16 @@ class AdversarialRuns:
     plant, family, label : tuple of str
         Plant name, family (:data:`FAMILIES`) and a description of each run.
     growth_rate : ndarray
-        Estimated exponential growth rate of ``‖z_t‖`` (natural log per step; module docstring).
+        Observed growth rate of ``‖z_t‖`` in the simulation (natural log per step, slope over
+        the second half); a statistic, not a verdict.
     exact_rate : ndarray
-        ``log ρ(Π)/k`` for the ``"periodic"`` runs (NaN for the others).
+        ``log ρ(Π)/p`` of the periodic sequence taken from each run (its last ``period``
+        gains, repeated; :mod:`robust_oco_cert.adversaries`).
+    period : ndarray of int
+        That period ``p``.
     diverged : ndarray of bool
-        ``growth_rate > growth_tol``.
-    growth_tol : float
-        Divergence threshold applied.
+        ``exact_rate > log(1 + WITNESS_MARGIN)``: repeating the period provably diverges
+        (:data:`robust_oco_cert.jsr.WITNESS_MARGIN` covers the rounding).
     T : int
         Simulated horizon.
 
@@ -55,8 +60,8 @@ class AdversarialRuns:
     label: tuple[str, ...]
     growth_rate: np.ndarray
     exact_rate: np.ndarray
+    period: np.ndarray
     diverged: np.ndarray
-    growth_tol: float
     T: int
 
     @property
@@ -71,24 +76,30 @@ class AdversarialRuns:
 
     @property
     def worst(self) -> int:
-        """Index of the run with the largest growth rate."""
-        return int(np.argmax(self.growth_rate))
+        """Index of the run with the largest exact rate."""
+        return int(np.argmax(self.exact_rate))
+
+    @property
+    def max_exact_rate(self) -> float:
+        """Largest exact rate over all runs (``> 0`` iff some run diverged, up to the margin)."""
+        return float(self.exact_rate[self.worst])
 
     @property
     def max_growth_rate(self) -> float:
-        """Largest growth rate over all runs."""
-        return float(self.growth_rate[self.worst])
+        """Largest observed growth rate over all runs."""
+        return float(np.max(self.growth_rate))
 
     def by_family(self) -> dict[str, dict[str, Any]]:
-        """Per family: runs, divergences, the largest growth rate and the run attaining it."""
+        """Per family: runs, divergences, largest exact rate and its run, largest observed rate."""
         out: dict[str, dict[str, Any]] = {}
         fam = np.array(self.family)
         for name in dict.fromkeys(self.family):
             idx = np.flatnonzero(fam == name)
-            w = idx[int(np.argmax(self.growth_rate[idx]))]
+            w = idx[int(np.argmax(self.exact_rate[idx]))]
             out[name] = {
                 "runs": int(idx.size), "diverged": int(self.diverged[idx].sum()),
-                "max_growth_rate": float(self.growth_rate[w]),
+                "max_exact_rate": float(self.exact_rate[w]),
+                "max_growth_rate": float(self.growth_rate[idx].max()),
                 "worst": f"{self.plant[w]}: {self.label[w]}",
             }
         return out
@@ -102,35 +113,34 @@ class AdversarialRuns:
         w = self.worst
         return (
             f"AdversarialRuns(beta={self.beta:.6g}, runs={self.n_runs}, "
-            f"diverged={int(self.diverged.sum())}, max_growth_rate={self.max_growth_rate:.4g} "
-            f"({self.family[w]}: {self.label[w]}))"
+            f"diverged={int(self.diverged.sum())}, max_exact_rate={self.max_exact_rate:.4g} "
+            f"({self.family[w]}: {self.label[w]}), observed max_growth_rate="
+            f"{self.max_growth_rate:.4g})"
         )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (per-family table and the worst run)."""
         w = self.worst
         return {
-            "beta": self.beta, "T": self.T, "growth_tol": self.growth_tol,
+            "beta": self.beta, "T": self.T,
             "runs": self.n_runs, "diverged": int(self.diverged.sum()),
-            "max_growth_rate": self.max_growth_rate,
+            "max_exact_rate": _json_float(self.max_exact_rate),
+            "max_growth_rate": _json_float(self.max_growth_rate),
             "worst": {"plant": self.plant[w], "family": self.family[w], "label": self.label[w],
-                      "growth_rate": float(self.growth_rate[w]),
-                      "exact_rate": _none_if_nan(float(self.exact_rate[w]))},
+                      "growth_rate": _json_float(float(self.growth_rate[w])),
+                      "exact_rate": _json_float(float(self.exact_rate[w])),
+                      "period": int(self.period[w])},
             "by_family": self.by_family(),
         }
 
 
-def _none_if_nan(x: float) -> float | None:
-    return None if math.isnan(x) else x
-
-
 def _json_float(x: float) -> float | str:
-    return "inf" if math.isinf(x) else x
+    return ("inf" if x > 0 else "-inf") if math.isinf(x) else x
 
 
 @dataclass(frozen=True, eq=False)
 class Witness:
-    """A gain sequence with ``‖M_t‖_{∞→∞} ≤ β`` that makes the loop grow exponentially.
+    """A run whose periodic sequence, ``‖M_t‖_{∞→∞} ≤ β``, makes the loop grow exponentially.
 
     Attributes
     ----------
@@ -139,15 +149,14 @@ class Witness:
     plant, family, label : str
         Where it was found.
     growth_rate : float
-        Simulated growth rate (natural log per step).
-    period : int or None
-        Period ``p`` of the gain sequence if its second half is exactly periodic (periodic and
-        square-wave families; the greedy family usually settles on a cycle too).
-    exact_rate : float or None
-        For a periodic witness, its exact asymptotic growth rate ``log ρ(Π)/p`` with ``Π`` the
-        product of ``Φ(M_t)`` over one period. ``> 0`` proves that repeating the period
-        diverges (up to the rounding of one eigenvalue computation), independently of the
-        simulation.
+        Observed growth rate of the simulated run (natural log per step).
+    period : int
+        Period ``p`` of the periodic sequence of the verdict: the last ``p`` gains of the run
+        (one period of the pattern of a periodic run, else the second half of the run).
+    exact_rate : float
+        ``log ρ(Π)/p`` with ``Π`` the product of ``Φ(M_t)`` over that period: ``> 0`` proves
+        that repeating the period diverges (rounding covered by
+        :data:`robust_oco_cert.jsr.WITNESS_MARGIN`), whatever the simulated horizon.
     gains : ndarray, shape (T, nu, nx*H)
         The sequence ``M_t`` that was simulated (read-only).
     log_norm : ndarray, shape (T,)
@@ -169,10 +178,15 @@ class Witness:
     family: str
     label: str
     growth_rate: float
-    period: int | None
-    exact_rate: float | None
+    period: int
+    exact_rate: float
     gains: np.ndarray
     log_norm: np.ndarray
+
+    @property
+    def period_gains(self) -> np.ndarray:
+        """The gains of one period, ``gains[-period:]``, shape ``(period, nu, nx*H)``."""
+        return self.gains[self.gains.shape[0] - self.period:]
 
     @property
     def max_gain_norm(self) -> float:
@@ -180,11 +194,10 @@ class Witness:
         return float(np.abs(self.gains).sum(axis=2).max())
 
     def __repr__(self) -> str:
-        ex = "" if self.period is None else (
-            f", period={self.period}, exact_rate={self.exact_rate:.4g}")
         return (
             f"Witness(beta={self.beta:.6g}, {self.plant}: {self.family}: {self.label}, "
-            f"growth_rate={self.growth_rate:.4g}{ex})"
+            f"period={self.period}, exact_rate={self.exact_rate:.4g}, observed "
+            f"growth_rate={self.growth_rate:.4g})"
         )
 
     def to_dict(self, *, gains: bool = False) -> dict[str, Any]:
@@ -207,13 +220,19 @@ class BoundarySearch:
     Attributes
     ----------
     lower : float
-        Largest β tested at which no run diverged.
+        Largest β tested below ``upper`` at which no run diverged (nothing found there; not a
+        proof of stability).
     upper : float or None
-        Smallest β tested at which some run diverged (``None``: none up to ``beta_max``).
+        Smallest β found at which an admissible periodic sequence diverges: the witness's
+        period rescaled to ``upper`` has ``ρ(Π) > 1`` (``None``: none found up to
+        ``beta_max``).
+    marginal : float or None
+        Lower end of the bisection of ``ρ(Π(β)) = 1`` for that sequence: it is marginal at a
+        β in ``[marginal, upper]``.
     witness : Witness or None
-        The worst run at ``upper``.
+        The diverging run the sequence comes from (at ``witness.beta ≥ upper``).
     evaluations : tuple of (float, float, str)
-        ``(β, largest growth rate, family: label of the worst run)`` for every β tested.
+        ``(β, largest exact rate, family: label of the worst run)`` for every β tested.
     beta_max : float
         Largest β the search was allowed to test.
 
@@ -224,18 +243,28 @@ class BoundarySearch:
     >>> v = validate_certificate(ex.plant, ex.K, beta=1.0, uncertainty=ex.Delta, T=200,
     ...                          families=["bang_bang"], search_rtol=0.05)
     >>> s = v.search   # the boundary of the FIR class lies above beta*_known
-    >>> s.lower < s.upper, s.witness.beta == s.upper, s.upper > v.beta_known[1]
-    (True, True, True)
+    >>> s.lower < s.upper <= s.witness.beta, s.upper > v.beta_known[1]
+    (True, True)
+    >>> s.upper - s.marginal < 1e-12 * s.upper, s.upper_gains.shape[1:]
+    (True, (1, 1))
     """
 
     lower: float
     upper: float | None
+    marginal: float | None
     witness: Witness | None
     evaluations: tuple[tuple[float, float, str], ...]
     beta_max: float
 
+    @property
+    def upper_gains(self) -> np.ndarray | None:
+        """One period of the diverging sequence at ``upper`` (the witness's, rescaled)."""
+        if self.witness is None or self.upper is None:
+            return None
+        return self.witness.period_gains * (self.upper / self.witness.beta)
+
     def __repr__(self) -> str:
-        up = "none found" if self.upper is None else f"{self.upper:.6g}"
+        up = "none found" if self.upper is None else f"{self.upper:.9g}"
         return (
             f"BoundarySearch(lower={self.lower:.6g}, upper={up}, "
             f"evaluations={len(self.evaluations)}, witness={self.witness!r})"
@@ -244,7 +273,8 @@ class BoundarySearch:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
         return {
-            "lower": self.lower, "upper": self.upper, "beta_max": self.beta_max,
+            "lower": self.lower, "upper": self.upper, "marginal": self.marginal,
+            "beta_max": self.beta_max,
             "witness": None if self.witness is None else self.witness.to_dict(),
             "evaluations": [list(e) for e in self.evaluations],
         }
@@ -278,8 +308,9 @@ class CertificateValidation:
         Integer seed every evaluation was derived from.
     learner_runs : tuple of dict
         One entry per (controller, plant) for the ``controllers`` given: the controller behind
-        a safety filter at ``beta`` in the true loop (``controller``, ``plant``, ``diverged``,
-        ``peak_state``, ``max_gain_norm``).
+        a safety filter at ``beta`` in the true loop (``controller``, ``plant``, ``diverged``
+        and ``exact_rate`` of its gains' second half repeated, ``observed_diverged`` by the
+        simulator's threshold, ``peak_state``, ``max_gain_norm``).
 
     Examples
     --------
@@ -302,7 +333,10 @@ class CertificateValidation:
 
     @property
     def passed(self) -> bool:
-        """``True`` if no admissible sequence (nor filtered learner) diverged at ``beta``."""
+        """``True`` if no run's periodic sequence (nor filtered learner's) diverges at ``beta``.
+
+        Found nothing, not proven stable (:func:`robust_oco_cert.stability_boundary` proves).
+        """
         return not self.runs.any_diverged and not any(r["diverged"] for r in self.learner_runs)
 
     @property
@@ -331,7 +365,7 @@ class CertificateValidation:
         return (
             f"CertificateValidation(beta={self.beta:.6g}, H={self.H}, plants={self.plants}, "
             f"passed={self.passed}, beta_known in [{lo:.6g}, {hi:.6g}], "
-            f"max_growth_rate={self.runs.max_growth_rate:.4g}{s})"
+            f"max_exact_rate={self.runs.max_exact_rate:.4g}{s})"
         )
 
     def to_dict(self) -> dict[str, Any]:

@@ -334,10 +334,9 @@ TEMPLATES: list[Template] = [
        {"uncertainty": "system", "kind": "option", "norm": "option", "grid_points": "count"}),
     _T("validate_certificate", roc.validate_certificate,
        {"plant": (0.9, 0.1), "K": 0.15, "beta": 0.5, "delta": 0.5, "T": 200, "n_random": 2,
-        "n_periodic": 1, "max_products": 16, "search_above": False, "seed": 0,
-        "growth_tol": 1e-3},
+        "n_periodic": 1, "max_products": 16, "search_above": False, "seed": 0},
        {"plant": "plant", "K": "system", "beta": "nonneg", "delta": "nonneg?",
-        "T": "big_count", "max_products": "count", "seed": "seed", "growth_tol": "positive",
+        "T": "big_count", "max_products": "count", "seed": "seed",
         "search_above": "flag"}),
     # Certificate parsing
     _T("Certificate.from_json", Certificate.from_json, {"text": CERT.to_json()},

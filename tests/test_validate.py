@@ -32,6 +32,10 @@ PERIODIC_RATE_RTOL = 1e-9
 # ||T|| = 0.84825776378 (robust_oco_cert.norms, certified bracket of width < 1e-10).
 BETA_KNOWN_OUTPUT = 1.17888694061
 
+# Certified end of the exact boundary (robust_oco_cert.boundary.stability_boundary, verified
+# extremal norm; docs/boundary.md): the loop is proven stable for every admissible sequence below.
+CERTIFIED_BOUNDARY = {"output": 1.7575, "scaled": 0.5291}
+
 FAST = {"T": 800, "n_random": 6, "n_periodic": 4, "max_products": 1024}
 
 
@@ -52,6 +56,17 @@ def mimo_problem(seed: int = 0):
     Delta = DiscreteSystem(Ad, 0.2 * rng.standard_normal((2, 2)), 0.2 * rng.standard_normal((2, 2)),
                            0.1 * rng.standard_normal((2, 2)))
     return Acl + B @ K, B, K, Delta
+
+
+def independent_rate(gains: np.ndarray, realization: str = "output") -> float:
+    """log rho(prod (A_T + m_t B_T C_T)) / p from the loop's u_oco -> w_hat map (H = 1)."""
+    T = lai_seiler(realization).true_loop().T
+    P, log_scale = np.eye(T.nstates), 0.0
+    for m in gains[:, 0, 0]:
+        P = (T.A + m * T.B @ T.C) @ P
+        s = np.abs(P).max()
+        P, log_scale = P / s, log_scale + math.log(s)
+    return (math.log(spectral_radius(P)) + log_scale) / gains.shape[0]
 
 
 def constant_gain_boundary(realization: str) -> float:
@@ -111,8 +126,10 @@ def test_far_above_diverges_with_admissible_witness():
     v = validate_certificate((A, B), K, beta=beta, uncertainty=D, search_above=False, **FAST)
     assert not v.passed
     w = v.witness
-    assert w is not None and w.growth_rate > v.runs.growth_tol
+    assert w is not None and w.exact_rate > 0
     assert w.max_gain_norm <= beta * (1 + ADMISSIBLE_RTOL)
+    # the verdict, recomputed independently: the period's product in the loop u_oco -> w_hat
+    assert independent_rate(w.period_gains) == pytest.approx(w.exact_rate, rel=PERIODIC_RATE_RTOL)
     assert v.runs.by_family()[w.family]["diverged"] >= 1
     # the constant gain -beta alone destabilises the loop this far up
     const = [i for i, lab in enumerate(v.runs.label) if lab == "constant -beta/(nx H)"]
@@ -146,13 +163,42 @@ def test_search_bracket_between_known_and_constant_gain_boundary(realization):
     assert s is not None and s.upper is not None and s.witness is not None
     assert v.beta_known[0] <= s.lower < s.upper
     assert s.upper >= v.beta_known[1]  # no witness below the small-gain bound
-    # growth_tol = 1e-3 puts the detected boundary slightly above rate 0: allow 3 %
-    assert s.upper <= constant_gain_boundary(realization) * 1.03
-    assert s.witness.max_gain_norm <= s.upper * (1 + ADMISSIBLE_RTOL)
-    assert s.witness.growth_rate > v.runs.growth_tol
+    # the constant gains are among the runs: the search stops within search_rtol of them
+    assert s.upper <= constant_gain_boundary(realization) * (1 + 2 * 2e-3) + 1e-4
+    assert s.upper <= s.witness.beta and s.witness.exact_rate > 0
+    # the upper end is exact: the witness's period rescaled is marginal between the two ends
+    # (recomputed in an independent loop model)
+    up, mid = s.upper_gains, s.upper_gains * (s.marginal / s.upper)
+    assert np.abs(up).sum(axis=-1).max() <= s.upper * (1 + ADMISSIBLE_RTOL)
+    assert independent_rate(up, realization) > 0 >= independent_rate(mid, realization) - 1e-9
+    assert s.upper - s.marginal <= 1e-12 * s.upper
+    # and never below the certified end of the exact boundary
+    assert s.upper >= CERTIFIED_BOUNDARY[realization]
     assert v.gap_to_beta == pytest.approx(s.upper)
     lo, hi = v.ratio_to_known
     assert 1.0 <= lo <= hi
+
+
+def test_slow_transient_of_a_stable_loop_is_not_a_divergence():
+    """Regression: a proven-stable loop was called diverged by a growth-rate threshold.
+
+    Closed form: the baseline loop is a Jordan block with eigenvalue 0.999, so
+    ``‖A^k‖ ~ k 0.999^k`` and the least-squares slope of ``log ‖z_t‖`` over steps 200..400 is
+    about ``log 0.999 + ln 2 / 200 > 1e-3`` per step, the former divergence threshold, although
+    every run decays. The verdict is the spectral radius of the period product: at ``β = 0``
+    every run's product is ``A^200`` (rate exactly ``log 0.999``), and at the certified end of
+    the exact boundary (verified extremal norm) nothing may diverge either.
+    """
+    from robust_oco_cert.boundary import stability_boundary
+
+    A, B, K = np.array([[0.999, 1.0], [0.0, 0.999]]), np.array([[0.0], [1.0]]), np.zeros((1, 2))
+    v0 = validate_certificate((A, B), K, beta=0.0, uncertainty=0.1, T=400, search_above=False)
+    assert v0.passed and v0.runs.growth_rate.min() > 1e-3  # observed "growth" of every run
+    np.testing.assert_allclose(v0.runs.exact_rate, math.log(0.999), rtol=1e-9)
+    sb = stability_boundary((A, B), K, 0.1, n_constant=0, T=10)
+    assert sb.verify()
+    v = validate_certificate((A, B), K, beta=sb.beta, uncertainty=0.1, T=400, search_above=False)
+    assert v.passed and v.runs.max_growth_rate > 1e-3 and v.runs.max_exact_rate < 0
 
 
 def test_search_with_H_and_json():
@@ -238,7 +284,7 @@ def test_reproducible_with_seed():
         ({"beta": 1.0, "T": 10}, InputError, "T must be an integer >= 100"),
         ({"beta": 1.0, "families": ("nope",)}, InputError, "families must be one of"),
         ({"beta": 1.0, "families": ()}, InputError, "at least one family"),
-        ({"beta": 1.0, "growth_tol": 0.0}, InputError, "growth_tol must be positive"),
+        ({"beta": 1.0, "growth_tol": 1e-3}, TypeError, "unexpected keyword argument"),
         ({"beta": 1.0, "delta": 0.1, "uncertainty": 0.0}, InputError, "not both"),
         ({"beta": 1.0, "beta_max": 0.5}, InputError, "beta_max must exceed beta"),
         ({"beta": 1.0, "seed": -1}, InputError, "seed must be an integer >= 0"),
