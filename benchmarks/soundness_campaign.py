@@ -5,7 +5,9 @@ entries of N checked against the independent truth and violations, undecided tru
 disagreements between the perron/bisection/lp methods, LP/GP solver failures, certificates the
 truth proves false, verify() failures, accepted tampered certificates, closed-loop runs and
 divergences (peak of p or w_hat above the a priori small-gain bound, or non-finite), the largest
-peak/bound ratio seen, and the time spent.
+peak/bound ratio seen (for ``jsr`` cases: the largest brute-force rho(Pi)^(1/k) over vertex
+products up to period 12 at the certified end of the exact boundary, <= 1 when sound), and the
+time spent.
 
     python benchmarks/soundness_campaign.py --cases 200 --workers 2
 

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
-import math
-
 import numpy as np
 import pytest
 
@@ -141,65 +138,5 @@ def test_bad_inputs() -> None:
         stability_boundary((ex.A, ex.B), ex.K, ex.Delta, rtol=-1.0)
 
 
-# --------------------------------------------------------------------------------------------
-# soundness: the certified end is never above a witness of a brute-force search
-# --------------------------------------------------------------------------------------------
-def random_loop(seed: int):
-    """A random SISO loop: first-order plant, stabilising K, Delta of order 1-2."""
-    rng = np.random.default_rng(seed)
-    a = rng.uniform(-0.95, 0.95)
-    b = rng.uniform(0.2, 1.5) * rng.choice([-1, 1])
-    for _ in range(100):
-        k = rng.uniform(-1, 1) / b
-        nd = int(rng.integers(1, 3))
-        Ad = np.diag(rng.uniform(-0.8, 0.8, nd))
-        Delta = DiscreteSystem(Ad, rng.standard_normal((nd, 1)) * 0.5,
-                               rng.standard_normal((1, nd)) * 0.5, [[rng.uniform(-0.5, 0.5)]])
-        try:
-            switched_loop((a, b), k, Delta)
-        except UnstableSystemError:
-            continue
-        return (a, b), k, Delta
-    raise AssertionError("no stable random loop")
-
-
-def brute_force_max_rate(vertices: np.ndarray, k_max: int = 12) -> float:
-    """Largest rho(Pi)^(1/k) over every sign pattern of length <= k_max (vectorised)."""
-    best = 0.0
-    n = vertices.shape[1]
-    for k in range(1, k_max + 1):
-        P = np.eye(n)[None]
-        for _ in range(k):
-            P = np.einsum("vij,pjk->vpik", vertices, P).reshape(-1, n, n)
-        best = max(best, float(np.abs(np.linalg.eigvals(P)).max()) ** (1.0 / k))
-    return best
-
-
-def check_sound(seed: int) -> None:
-    plant, k, Delta = random_loop(seed)
-    b = stability_boundary(plant, k, Delta, lift=1, n_constant=0, T=10, max_length=8)
-    assert b.verify()
-    # no sign pattern up to period 12 has spectral radius > 1 at the certified beta
-    # (monotonicity of the JSR in beta then covers every smaller beta)
-    loop = switched_loop(plant, k, Delta)
-    assert brute_force_max_rate(loop.vertices(b.beta)) <= 1.0 + 1e-12
-    if math.isfinite(b.beta_upper):
-        assert b.beta <= b.beta_upper
-
-
-@pytest.mark.parametrize("seed", range(2))
-def test_soundness_fast(seed: int) -> None:
-    check_sound(seed)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", range(200))
-def test_soundness_campaign(seed: int) -> None:
-    check_sound(1000 + seed)
-
-
-def test_brute_force_agrees_on_small_example() -> None:
-    # the helper itself: a pattern known to be unstable is found
-    vertices = np.array([[[0.0, 2.0], [0.5, 0.0]], [[0.0, 0.5], [2.0, 0.0]]])
-    assert brute_force_max_rate(vertices, 2) == pytest.approx(2.0)
-    assert len(list(itertools.product((0, 1), repeat=3))) == 8
+# soundness against an independent brute-force search: the jsr category of the campaign
+# (tests/test_campaign.py, robust_oco_cert.selfcheck)

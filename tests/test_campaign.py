@@ -34,6 +34,7 @@ from robust_oco_cert.selfcheck import (
     truth_bracket,
 )
 from robust_oco_cert.selfcheck import campaign as cp
+from robust_oco_cert.selfcheck.truth import ball_vertices, brute_force_rate, definition_step
 from robust_oco_cert.systems import DiscreteSystem
 
 #: Closed-form reference vs the longdouble truth bracket (its width is ~1e-12 relative).
@@ -419,3 +420,60 @@ def test_report_json_round_trip_and_replot(tmp_path):
     assert png.stat().st_size > 10_000
     md = rep.table(markdown=True)
     assert md.startswith("| category | cases |") and "| **total** | **2** |" in md
+
+
+# ---------------------------------------------------------------------------------------------
+# the jsr category: the exact boundary against a brute-force search from the definitions
+# ---------------------------------------------------------------------------------------------
+
+
+def test_definition_loop_has_the_spectrum_of_the_switched_loop():
+    # two independent models of the same loop: same eigenvalues for every vertex gain
+    from robust_oco_cert.boundary import switched_loop
+
+    for i in range(4):
+        c = generate_case(cp.case_spec("jsr", i, seed=3))
+        sl = switched_loop((c.A, c.B), c.K, c.uncertainty, H=c.H, estimator=c.estimator)
+        for M in sl.vertex_gains(0.7):
+            mine = definition_step(c.A, c.B, c.K, c.estimator, c.uncertainty, c.H, M)
+            np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(mine)),
+                                       np.sort_complex(np.linalg.eigvals(sl.matrix(M))),
+                                       atol=1e-9)
+
+
+def test_brute_force_finds_the_golden_ratio():
+    # source: JSR{[[1,1],[0,1]], [[1,0],[1,1]]} = golden ratio, attained by the product of both
+    rate, seq = brute_force_rate([np.array([[1.0, 1.0], [0.0, 1.0]]),
+                                  np.array([[1.0, 0.0], [1.0, 1.0]])])
+    assert rate == pytest.approx((1 + 5**0.5) / 2, rel=1e-12) and sorted(seq) == [0, 1]
+    assert len(ball_vertices(2, 3, 1.0)) == 36
+
+
+def test_jsr_category_fast():
+    rep = run_campaign(2, categories=("jsr",), seed=0)
+    s = rep.summary()["jsr"]
+    assert rep.ok, rep.findings
+    assert s["checked"] == 2 and s["tampers"] == 2 and 0 < s["worst_bound_ratio"] <= 1.0
+
+
+def test_jsr_category_catches_an_overstated_boundary(monkeypatch):
+    # mutation check: a certified end raised to 1.5 x the witness must be found false
+    from robust_oco_cert import boundary
+
+    real = boundary.stability_boundary
+
+    def overstated(*args, **kwargs):
+        b = real(*args, **kwargs)
+        return dataclasses.replace(b, beta=1.5 * b.beta_upper)
+
+    monkeypatch.setattr(boundary, "stability_boundary", overstated)
+    r = run_case(cp.case_spec("jsr", 0, seed=0))
+    assert r.certificate_violations >= 1 and r.verify_failures == 1
+
+
+@pytest.mark.slow
+def test_jsr_category_200_loops():
+    with ProcessPoolExecutor(2) as ex:
+        rep = run_campaign(200, categories=("jsr",), seed=0, executor=ex)
+    assert rep.ok, rep.findings
+    assert rep.summary()["jsr"]["declined"] <= 10

@@ -38,6 +38,13 @@ Each *case* is a random OCO interconnection ``P`` (paper Section III-A) drawn fr
 
 Every third case also checks the per-row tail bounds (``tail="per_row"``) against the truth.
 
+Cases of the ``jsr`` category check the exact boundary instead (1-6 do not apply):
+:func:`~robust_oco_cert.boundary.stability_boundary` on a small loop with a known ``Delta(z)``
+against a brute-force search over every vertex product up to period 12 in the loop written
+from its definitions (:func:`~robust_oco_cert.selfcheck.truth.brute_force_rate`): no product
+may diverge at the certified ``beta`` (or half of it), the witness must diverge in that loop,
+``verify()`` must accept the bracket and reject a ``beta`` raised above the witness.
+
 A case the toolkit declines with a clean :class:`~robust_oco_cert.HorizonError` or
 :class:`~robust_oco_cert.NumericalError` (lightly damped or very non-normal systems) is counted
 as *declined*, never as a violation; any other exception is an *error* (a finding).

@@ -40,7 +40,20 @@ from .results import (
     CaseSpec,
     case_spec,
 )
-from .truth import TruthBracket, scaled_norm, structured_truth_bracket, theorem2_beta, truth_bracket
+from .truth import (
+    TruthBracket,
+    ball_vertices,
+    brute_force_rate,
+    definition_step,
+    scaled_norm,
+    structured_truth_bracket,
+    theorem2_beta,
+    truth_bracket,
+)
+
+#: Margin above 1 of ``ρ(Π)^{1/k}`` that counts as a diverging product (rounding of products of
+#: at most 12 small matrices and of one eigenvalue computation).
+JSR_MARGIN = 1e-10
 
 # --------------------------------------------------------------------------------------------
 # one case
@@ -231,6 +244,53 @@ def _known_delta(
                                  f"{advs[r]}, H={H}): peak/bound = {ratio[r]:.3g}")
 
 
+def _exact_boundary(tally: _Tally, case: Case) -> tuple[float, float]:
+    """Check the exact boundary of a ``jsr`` case against an independent brute-force search.
+
+    :func:`~robust_oco_cert.boundary.stability_boundary` claims stability for every gain
+    sequence with ``‖M_t‖_{∞→∞} ≤ β`` (certified end) and instability at ``β_upper`` (a periodic
+    witness). The truth builds the loop from its definitions (:func:`definition_step`) and
+    enumerates every vertex product up to period 12 (:func:`brute_force_rate`): at the
+    certified ``β`` (and at half of it) no product may have ``ρ(Π) > 1``; the witness's own
+    gains, in the independent loop, must have ``ρ(Π) > 1`` at ``β_upper``; ``verify()`` must
+    accept the bracket and reject it with ``β`` raised above the witness.
+    """
+    from ..boundary import stability_boundary  # the code under test
+
+    A, B, K, E, D, H = case.A, case.B, case.K, case.estimator, case.uncertainty, case.H
+    assert E is not None and D is not None
+    b = stability_boundary((A, B), K, D, H=H, estimator=E, n_constant=0, T=10)
+    nu, nw = B.shape[1], A.shape[0] * H
+    if not b.verify():
+        tally.bad("verify_failures", f"verify() rejects its own bracket [{b.beta!r}, "
+                                     f"{b.beta_upper!r}] [{case.description}]")
+    for beta in (b.beta, 0.5 * b.beta):
+        mats = [definition_step(A, B, K, E, D, H, M) for M in ball_vertices(nu, nw, beta)]
+        rate, seq = brute_force_rate(mats)
+        tally.worst = max(tally.worst, rate)
+        if rate > 1.0 + JSR_MARGIN:
+            tally.bad("certificate_violations",
+                      f"beta={beta!r} <= certified {b.beta!r}, but the vertex product {seq} "
+                      f"has rho^(1/k) = {rate!r} > 1 [{case.description}]")
+    if math.isfinite(b.beta_upper):
+        P = np.eye(A.shape[0] + E.Ae.shape[0] + D.A.shape[0] + A.shape[0] * (H - 1))
+        for M in b.witness_gains:
+            P = definition_step(A, B, K, E, D, H, M) @ P
+        rho = float(np.abs(np.linalg.eigvals(P)).max()) ** (1.0 / b.witness_period)
+        if not rho > 1.0:
+            tally.bad("certificate_violations",
+                      f"witness at beta_upper={b.beta_upper!r} has rho^(1/p) = {rho!r} <= 1 in "
+                      f"the loop written from the definitions [{case.description}]")
+        if not b.beta <= b.beta_upper:
+            tally.bad("certificate_violations", f"certified {b.beta!r} above the witness "
+                                                f"{b.beta_upper!r}")
+        tally.counts["tampers"] += 1
+        if dataclasses.replace(b, beta=1.01 * b.beta_upper).verify():
+            tally.bad("tamper_accepted", f"verify() accepted beta = 1.01 beta_upper = "
+                                         f"{1.01 * b.beta_upper!r} above its own witness")
+    return b.beta, b.beta_upper
+
+
 def run_case(spec: CaseSpec, options: CampaignOptions | None = None) -> CaseResult:
     """Generate the case of ``spec`` and run every check of the module docstring on it.
 
@@ -246,6 +306,16 @@ def run_case(spec: CaseSpec, options: CampaignOptions | None = None) -> CaseResu
     status = ""
     try:
         case = generate_case(spec)
+        if spec.category == "jsr":
+            try:
+                beta, beta_upper = _exact_boundary(tally, case)
+            except NumericalError as exc:
+                return CaseResult(spec, "declined", f"NumericalError: {exc} [{case.description}]",
+                                  seconds=time.perf_counter() - t0)
+            return CaseResult(spec, "checked", "", beta=beta, beta_upper=beta_upper,
+                              status="certified", seconds=time.perf_counter() - t0,
+                              findings=tuple(tally.findings), worst_bound_ratio=tally.worst,
+                              **tally.counts)
         rng = np.random.default_rng([spec.seed, 1])
         lft = build_lft((case.A, case.B), case.K, estimator=case.estimator)
         field = spec.category == "field"

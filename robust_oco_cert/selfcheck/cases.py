@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -23,7 +24,10 @@ from .results import CaseSpec
 
 @dataclass(frozen=True, eq=False)
 class Case:
-    """A generated interconnection: plant, baseline (static or K(z)), estimator, delta."""
+    """A generated interconnection: plant, baseline (static or K(z)), estimator, delta.
+
+    ``jsr`` cases also carry the known uncertainty ``Δ(z)`` and the FIR length ``H``.
+    """
 
     A: np.ndarray
     B: np.ndarray
@@ -31,6 +35,8 @@ class Case:
     Ksys: DiscreteSystem
     estimator: Estimator | None
     description: str
+    uncertainty: DiscreteSystem | None = None
+    H: int = 1
 
 
 def stable_matrix(rng: np.random.Generator, n: int, r_lo: float, r_hi: float) -> np.ndarray:
@@ -201,6 +207,42 @@ def _gen_custom_estimator(rng: np.random.Generator) -> Case:
                             f"nx={n} nu={nu}", estimator=E)
 
 
+#: Shapes ``(nx, nu, H)`` of the ``jsr`` cases: ``(2 nx H)^nu`` vertices, 2 to 16.
+_JSR_SHAPES = ((1, 1, 1), (2, 1, 1), (3, 1, 1), (1, 1, 2), (1, 2, 1), (2, 2, 1))
+
+
+def _gen_jsr(rng: np.random.Generator) -> Case:
+    """Small loop with a known ``Δ(z)`` whose true loop is stable (for the exact boundary)."""
+    from .truth import definition_step  # the same independent loop the truth enumerates
+
+    shape = _JSR_SHAPES[int(rng.choice(len(_JSR_SHAPES), p=[0.4, 0.15, 0.1, 0.15, 0.1, 0.1]))]
+    n, nu, H = shape
+    for _ in range(100):
+        Acl = stable_matrix(rng, n, 0.0, rng.uniform(0.3, 0.95))
+        A, B, K = _plant_from_closed_loop(rng, Acl, nu)
+        if rng.random() < 0.7:  # the one-step estimator w_t = x_t - A x_{t-1} - B u_{t-1}
+            E, kind = Estimator(np.zeros((n, n)), -A, -B, np.eye(n), np.eye(n),
+                                np.zeros((n, nu))), "one-step"
+        else:
+            sc = rng.uniform(0.1, 1.0)
+            E = Estimator(stable_matrix(rng, 1, 0.0, 0.8), sc * rng.standard_normal((1, n)),
+                          sc * rng.standard_normal((1, nu)), sc * rng.standard_normal((n, 1)),
+                          np.eye(n) + sc * rng.standard_normal((n, n)), np.zeros((n, nu)))
+            kind = "custom"
+        nd = int(rng.integers(0, 3))
+        sc = rng.uniform(0.05, 0.6)
+        Delta = DiscreteSystem(stable_matrix(rng, nd, 0.0, 0.8) if nd else np.zeros((0, 0)),
+                               sc * rng.standard_normal((nd, nu)),
+                               sc * rng.standard_normal((nu, nd)),
+                               sc * rng.standard_normal((nu, nu)))
+        if _spectral_radius(definition_step(A, B, K, E, Delta, H, np.zeros((nu, n * H)))) \
+                < 1.0 - 1e-3:
+            case = _static(A, B, K, f"known Delta of order {nd}, {kind} estimator, nx={n} "
+                                    f"nu={nu} H={H}", estimator=E)
+            return dataclasses.replace(case, uncertainty=Delta, H=H)
+    raise NumericalError("generator for 'jsr' found no stable true loop in 100 draws")
+
+
 #: State counts of the ``field`` cases and how often each is drawn (cost grows like n^3).
 _FIELD_STATES = (50, 100, 200, 400)
 _FIELD_WEIGHTS = (0.4, 0.3, 0.2, 0.1)
@@ -229,4 +271,5 @@ _GENERATORS: dict[str, Callable[[np.random.Generator], Case]] = {
     "lti_baseline": _gen_lti_baseline,
     "custom_estimator": _gen_custom_estimator,
     "field": _gen_field,
+    "jsr": _gen_jsr,
 }

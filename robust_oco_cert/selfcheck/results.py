@@ -16,7 +16,8 @@ from ..exceptions import (
     InputError,
 )
 
-#: Categories of random interconnections.
+#: Categories of random interconnections (``"jsr"``: small loops with a known ``Delta(z)`` for
+#: the exact stability boundary).
 CATEGORIES: tuple[str, ...] = (
     "siso",
     "mimo",
@@ -25,7 +26,12 @@ CATEGORIES: tuple[str, ...] = (
     "badly_scaled",
     "lti_baseline",
     "custom_estimator",
+    "jsr",
 )
+#: Position of each category in the seed of its cases (categories are appended here, so the
+#: cases of the older ones keep their seeds).
+_SEED_ORDER: tuple[str, ...] = ("siso", "mimo", "lightly_damped", "non_normal", "badly_scaled",
+                                "lti_baseline", "custom_estimator", "field", "jsr")
 #: Every category: :data:`CATEGORIES` and ``"field"`` (flexible structures of 50-400 states
 #: from :func:`~robust_oco_cert.examples.flexible_structure`; minutes per case, so only on
 #: request).
@@ -108,7 +114,7 @@ def case_spec(category: str, index: int, seed: int) -> CaseSpec:
     """Spec of case ``index`` of ``category`` in the campaign with base ``seed``."""
     if category not in ALL_CATEGORIES:
         raise InputError(f"unknown category {category!r}; expected one of {ALL_CATEGORIES}")
-    cat = ALL_CATEGORIES.index(category)
+    cat = _SEED_ORDER.index(category)
     state = np.random.SeedSequence([int(seed), cat, int(index)]).generate_state(1)[0]
     return CaseSpec(category, int(index), int(state))
 

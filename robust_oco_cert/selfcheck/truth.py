@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..lft import Interconnection
+from ..lft import Estimator, Interconnection
 from ..systems import DiscreteSystem
 
 #: Unit roundoff of ``numpy.longdouble`` (64-bit mantissa on x86-64; 2**-53 where it is double).
@@ -218,3 +219,79 @@ def scaled_norm(N: np.ndarray, nu: int, delta: float, beta: float, s: float) -> 
     bb = np.where(b == 0, 0.0, beta * b)
     rows = np.concatenate([delta * a[:nu] + bb[:nu] / s, delta * a[nu:] * s + bb[nu:]])
     return float(rows.max())
+
+
+# --------------------------------------------------------------------------------------------
+# independent truth of the exact boundary: the loop from its definitions, every sign pattern
+# --------------------------------------------------------------------------------------------
+#: Products of one length enumerated at most by :func:`brute_force_rate` (``2^12``: every
+#: sign pattern up to period 12 for two vertices; shorter periods for more vertices).
+BRUTE_FORCE_PRODUCTS = 2**12
+
+
+def definition_step(
+    A: np.ndarray, B: np.ndarray, K: np.ndarray, estimator: Estimator, Delta: DiscreteSystem,
+    H: int, M: np.ndarray,
+) -> np.ndarray:
+    """Matrix of one step of the homogeneous OCO loop, written from the definitions.
+
+    State ``z = [x; x^e; x_Δ; ŵ_{t−1}; …; ŵ_{t−H+1}]`` and, with ``d = 0``:
+    ``ŵ_t = C_e x^e + D_e1 x`` (no feedthrough from ``u``),
+    ``u_t = −K x_t + Σ_i M^{[i]} ŵ_{t−i}``, ``p = u``, ``q = C_Δ x_Δ + D_Δ p``,
+    ``x⁺ = A x + B (p + q)``, ``x^e⁺ = A_e x^e + B_e1 x + B_e2 u``, ``x_Δ⁺ = A_Δ x_Δ + B_Δ p``.
+    The matrix is assembled column by column by stepping the basis vectors.
+    """
+    nx, nu = B.shape
+    ne, nd, nm = estimator.Ae.shape[0], Delta.A.shape[0], nx * (H - 1)
+    nz = nx + ne + nd + nm
+    out = np.empty((nz, nz))
+    for c in range(nz):
+        z = np.zeros(nz)
+        z[c] = 1.0
+        x, xe, xd = z[:nx], z[nx:nx + ne], z[nx + ne:nx + ne + nd]
+        past = z[nx + ne + nd:]
+        w = estimator.Ce @ xe + estimator.De1 @ x
+        window = np.concatenate((w, past))
+        u = -K @ x + M @ window
+        q = Delta.C @ xd + Delta.D @ u
+        out[:, c] = np.concatenate((A @ x + B @ (u + q),
+                                    estimator.Ae @ xe + estimator.Be1 @ x + estimator.Be2 @ u,
+                                    Delta.A @ xd + Delta.B @ u, window[:nm]))
+    return out
+
+
+def ball_vertices(nu: int, nw: int, beta: float) -> list[np.ndarray]:
+    """Every vertex of ``{M ∈ R^{nu×nw} : ‖M‖_{∞→∞} ≤ β}``: one entry ``±β`` in each row."""
+    rows = [(j, s) for j in range(nw) for s in (1.0, -1.0)]
+    out = []
+    for choice in itertools.product(rows, repeat=nu):
+        M = np.zeros((nu, nw))
+        for r, (j, s) in enumerate(choice):
+            M[r, j] = s * beta
+        out.append(M)
+    return out
+
+
+def brute_force_rate(mats: list[np.ndarray], max_period: int = 12) -> tuple[float, tuple[int, ...]]:
+    """Largest ``ρ(Π)^{1/k}`` over every product of ``mats`` of length ``k ≤`` the limit.
+
+    The limit is ``max_period``, lowered so that at most :data:`BRUTE_FORCE_PRODUCTS` products
+    of one length are formed. Returns the rate and the index sequence (first factor applied
+    first) attaining it.
+    """
+    V = np.array(mats)
+    m, n = V.shape[0], V.shape[1]
+    k_max = max(1, min(max_period, int(math.floor(math.log(BRUTE_FORCE_PRODUCTS) / math.log(m))
+                                       if m > 1 else max_period)))
+    best, best_seq = -1.0, (0,)
+    P = np.eye(n)[None]
+    codes = np.zeros((1, 0), dtype=int)
+    for k in range(1, k_max + 1):
+        P = np.einsum("vij,pjk->vpik", V, P).reshape(-1, n, n)
+        codes = np.concatenate((np.tile(codes, (m, 1)),
+                                np.repeat(np.arange(m), codes.shape[0])[:, None]), axis=1)
+        rho = np.abs(np.linalg.eigvals(P)).max(axis=1)
+        i = int(np.argmax(rho))
+        if float(rho[i]) ** (1.0 / k) > best:
+            best, best_seq = float(rho[i]) ** (1.0 / k), tuple(int(c) for c in codes[i])
+    return best, best_seq
