@@ -41,6 +41,7 @@ STEPS: dict[str, tuple[tuple[str, ...], Callable[[], list[str]] | None]] = {
                                           _example("custom_estimator_and_lti_baseline")),
     "choose_projection": (("choose_projection.png",), _example("choose_projection")),
     "beta_sweep": (("beta_sweep.png",), _example("beta_sweep")),
+    "field_plant": (("field_plant.png",), _example("field_plant")),
     "validate_certificate": (("validate_certificate.png",), _example("validate_certificate")),
     "projection_closed_loop": (("projection_closed_loop.png",),
                                _example("projection_closed_loop")),
