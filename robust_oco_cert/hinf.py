@@ -189,7 +189,7 @@ def frequency_response_sigma(sys: Any, omegas: Any) -> np.ndarray:
     >>> float(frequency_response_sigma(([[0.5]], [[1.0]], [[1.0]], [[0.0]]), [0.0])[0])
     2.0
     """
-    G = as_system(sys)
+    G = as_system(sys, "sys")
     w = np.atleast_1d(np.asarray(omegas, dtype=float))
     return _sigma(G, w)[0]
 
@@ -267,7 +267,7 @@ def unimodular_frequencies(sys: Any, gamma: float) -> np.ndarray:
     >>> bool(abs(w[0] - np.arccos(0.25)) < 1e-9)   # |e^{jw} - 0.5| = 1 <=> cos w = 1/4
     True
     """
-    G = as_system(sys)
+    G = as_system(sys, "sys")
     check_positive(gamma, "gamma")
     if G.nstates == 0:
         return np.zeros(0)
@@ -377,7 +377,7 @@ def hinf_norm(sys: Any, *, rtol: float | None = None) -> HinfBound:
     >>> hb.lower <= 10 / (1 - a) ** 2 <= hb.upper and hb.achieved_rtol <= 1e-9
     True
     """
-    G = as_system(sys)
+    G = as_system(sys, "sys")
     target = DEFAULT_RTOL if rtol is None else check_positive(rtol, "rtol")
     if target >= 1:
         raise InputError(f"rtol must be in (0, 1); found {rtol!r}")
@@ -486,7 +486,7 @@ def control_hinf_norm(sys: Any, *, tol: float = 1e-10) -> float:
     """
     import control
 
-    G = as_system(sys)
+    G = as_system(sys, "sys")
     G.check_stable()
     p, m = G.noutputs, G.ninputs
     k = max(p, m)

@@ -413,7 +413,7 @@ def markov(sys: Any, n: int) -> np.ndarray:
     >>> markov(([[0.5]], [[1.0]], [[2.0]], [[0.0]]), 4)[:, 0, 0].tolist()
     [0.0, 2.0, 1.0, 0.5]
     """
-    G = as_system(sys)
+    G = as_system(sys, "sys")
     n = check_count(n, "n (number of samples)", minimum=None)
     if n < 1:
         raise InputError(f"n must be a positive number of samples; found {n}")

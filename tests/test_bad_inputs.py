@@ -13,6 +13,7 @@ size limits that keep a call from exhausting memory or time follow at the end.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -144,7 +145,8 @@ TEMPLATES: list[Template] = [
     # norms
     _T("linf_induced_norm", roc.linf_induced_norm,
        {"sys": G, "rtol": 1e-9, "max_horizon": 1000, "tail": "common"},
-       {"sys": "system", "rtol": "tolerance", "max_horizon": "count", "tail": "option"}),
+       {"sys": "system", "rtol": "tolerance", "max_horizon": "count", "tail": "option"},
+       {"sys": "system"}),
     _T("hinf_norm", roc.hinf_norm, {"sys": G, "rtol": 1e-6},
        {"sys": "system", "rtol": "fraction?"}),
     # lft
@@ -289,8 +291,8 @@ def test_bad_argument_raises_the_rule_error_naming_it(template: Template, param:
     kwargs[param] = value
     with pytest.raises(exc) as info:
         template.fn(**kwargs)
-    message = str(info.value)
-    assert template.names.get(param, param) in message, message
+    message, name = str(info.value), template.names.get(param, param)
+    assert re.search(rf"(^|\W){re.escape(name)}\b", message), f"{name} is not named: {message}"
     if text is not None:
         assert text in message, message
 
