@@ -33,7 +33,7 @@ from robust_oco_cert.systems import STABILITY_MARGIN, series, spectral_radius
 ATOL = 1e-12
 #: Horizon used when comparing impulse responses.
 N_SAMPLES = 40
-#: Both names must appear in every continuous-time rejection (SPEC / STYLE rule 2).
+#: Both names must appear in every continuous-time rejection: the two ways to discretise.
 CT_HINT = r"control\.sample_system.*scipy\.signal\.cont2discrete"
 
 
