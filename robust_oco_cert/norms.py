@@ -214,7 +214,7 @@ def linf_induced_norm(
     >>> nb.lower <= 1.0 <= nb.upper and nb.gap < 1e-9
     True
     """
-    G = as_system(sys)
+    G = as_system(sys, "sys")
     rtol = check_rtol(rtol)
     horizon_value = check_positive(max_horizon, "max_horizon")
     if horizon_value != int(horizon_value):

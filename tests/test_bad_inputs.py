@@ -145,8 +145,7 @@ TEMPLATES: list[Template] = [
     # norms
     _T("linf_induced_norm", roc.linf_induced_norm,
        {"sys": G, "rtol": 1e-9, "max_horizon": 1000, "tail": "common"},
-       {"sys": "system", "rtol": "tolerance", "max_horizon": "count", "tail": "option"},
-       {"sys": "system"}),
+       {"sys": "system", "rtol": "tolerance", "max_horizon": "count", "tail": "option"}),
     _T("hinf_norm", roc.hinf_norm, {"sys": G, "rtol": 1e-6},
        {"sys": "system", "rtol": "fraction?"}),
     # lft
