@@ -60,7 +60,7 @@ import numpy as np
 
 from ._validation import as_matrix, check_positive
 from .exceptions import InputError
-from .lft import Baseline, Estimator, as_baseline, baseline_loop
+from .loop_components import Baseline, Estimator, as_baseline, baseline_loop
 from .systems import as_plant
 
 __all__ = [
@@ -126,7 +126,7 @@ class FIRController:
     plant : tuple (A, B), DiscreteSystem, StateSpace or dlti
         Nominal plant ``x+ = A x + B v`` (:func:`robust_oco_cert.systems.as_plant`).
     K : array_like or system
-        Baseline: a static gain or an LTI ``K(z)`` (:func:`robust_oco_cert.lft.as_baseline`);
+        Baseline: a static gain or an LTI ``K(z)`` (:func:`robust_oco_cert.loop_components.as_baseline`);
         the loop of plant and baseline must be stable.
     H : int
         FIR length ``H ≥ 1``.

@@ -38,7 +38,7 @@ from ._validation import (
     read_only,
 )
 from .exceptions import DimensionError, InputError, NumericalError
-from .lft import Baseline, Estimator, as_baseline, baseline_loop
+from .loop_components import Baseline, Estimator, as_baseline, baseline_loop
 from .opgd import (
     closed_loop_matrices,
     gradient_map,
@@ -93,7 +93,7 @@ def _resolve_baseline(K: Any, nx: int, nu: int) -> tuple[np.ndarray | None, Base
 
     Matrices, lists and scalars are static gains (read exactly as before ``K(z)`` was
     supported). A :class:`Baseline`, a system, or a tuple ``(A, B, C, D)`` / ``(num, den)`` is
-    read by :func:`~robust_oco_cert.lft.as_baseline`; a tuple that already has the shape
+    read by :func:`~robust_oco_cert.loop_components.as_baseline`; a tuple that already has the shape
     ``(nu, nx)`` of a gain matrix stays a gain. A system without states is a static gain: its
     feedthrough is used, so the controller is the same object as for the matrix.
     """
@@ -126,9 +126,9 @@ class OCOController:
     K : array_like or system
         Baseline controller. A static gain, ``u_base = -K x`` (eq. baseline), shape
         ``(nu, nx)`` (``A − BK`` must be Schur stable); or an LTI ``K(z)`` acting on ``x`` in any
-        form :func:`~robust_oco_cert.lft.as_baseline` accepts (a
+        form :func:`~robust_oco_cert.loop_components.as_baseline` accepts (a
         :class:`~robust_oco_cert.systems.DiscreteSystem`, a
-        :class:`~robust_oco_cert.lft.Baseline`, a tuple ``(A_K, B_K, C_K, D_K)``, a python-control
+        :class:`~robust_oco_cert.loop_components.Baseline`, a tuple ``(A_K, B_K, C_K, D_K)``, a python-control
         or scipy discrete system), giving ``u_base = −y_K = −(C_K x_K + D_K x)``; the closed loop
         of plant and ``K(z)`` must be Schur stable. Matrices, lists and scalars are always gains;
         a tuple with the shape ``(nu, nx)`` of a gain is a gain; a system without states is its
@@ -305,7 +305,7 @@ class OCOController:
 
     @property
     def baseline(self) -> Baseline:
-        """The baseline controller as a :class:`~robust_oco_cert.lft.Baseline` (``u = −y_K``).
+        """The baseline controller as a :class:`~robust_oco_cert.loop_components.Baseline` (``u = −y_K``).
 
         For a static gain, a system without states and feedthrough ``K``.
         """

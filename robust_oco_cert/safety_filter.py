@@ -75,7 +75,7 @@ from .projections import CVXPY_SOLVER_OPTIONS, constraint_from_certificate, proj
 if TYPE_CHECKING:
     import cvxpy as cp
 
-    from .lft import Baseline, Estimator
+    from .loop_components import Baseline, Estimator
 
 __all__ = ["FILTER_FORMS", "FilteredController", "FilterStep", "SafetyFilter"]
 
