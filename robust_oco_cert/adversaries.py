@@ -57,7 +57,7 @@ reported per run:
   over the second half of the horizon, ``p = T − ⌊T/2⌋``, repeated periodically.
 
 A run **diverges** if its exact rate exceeds ``log(1 + m)`` with the rounding margin
-``m`` = :data:`robust_oco_cert.jsr.WITNESS_MARGIN`: repeating its period makes the loop grow
+``m`` = :data:`robust_oco_cert.matrix_products.WITNESS_MARGIN`: repeating its period makes the loop grow
 exponentially (``ρ(Π) > 1``), whatever the horizon simulated. A run that does not diverge is
 *not* a proof of stability — only of having found nothing; a proof is
 :func:`robust_oco_cert.boundary.stability_boundary`.
@@ -79,8 +79,8 @@ from typing import Any
 
 import numpy as np
 
-from .jsr import WITNESS_MARGIN, RunningProduct, product_rate
 from .lft import DeltaLoop
+from .matrix_products import WITNESS_MARGIN, RunningProduct, product_rate
 from .norms import NormBound, linf_induced_norm
 from .systems import DiscreteSystem, markov
 

@@ -43,16 +43,9 @@ import numpy as np
 from ._validation import check_count, check_positive, read_only
 from .adversaries import window_realization
 from .exceptions import InputError, NumericalError
-from .jsr import (
-    WITNESS_MARGIN,
-    PolytopeNorm,
-    QuadraticNorm,
-    best_products,
-    polytope_norm,
-    product_rate,
-    quadratic_norm,
-)
+from .extremal_norms import PolytopeNorm, QuadraticNorm, polytope_norm, quadratic_norm
 from .lft import DeltaLoop, Estimator, build_lft, closed_loop_with_delta
+from .matrix_products import WITNESS_MARGIN, best_products, product_rate
 from .oco import MAX_H
 from .systems import as_plant
 

@@ -126,8 +126,9 @@ class FIRController:
     plant : tuple (A, B), DiscreteSystem, StateSpace or dlti
         Nominal plant ``x+ = A x + B v`` (:func:`robust_oco_cert.systems.as_plant`).
     K : array_like or system
-        Baseline: a static gain or an LTI ``K(z)`` (:func:`robust_oco_cert.loop_components.as_baseline`);
-        the loop of plant and baseline must be stable.
+        Baseline: a static gain or an LTI ``K(z)``
+        (:func:`robust_oco_cert.loop_components.as_baseline`); the loop of plant and baseline
+        must be stable.
     H : int
         FIR length ``H ≥ 1``.
     estimator : Estimator, optional

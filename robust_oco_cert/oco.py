@@ -128,11 +128,11 @@ class OCOController:
         ``(nu, nx)`` (``A − BK`` must be Schur stable); or an LTI ``K(z)`` acting on ``x`` in any
         form :func:`~robust_oco_cert.loop_components.as_baseline` accepts (a
         :class:`~robust_oco_cert.systems.DiscreteSystem`, a
-        :class:`~robust_oco_cert.loop_components.Baseline`, a tuple ``(A_K, B_K, C_K, D_K)``, a python-control
-        or scipy discrete system), giving ``u_base = −y_K = −(C_K x_K + D_K x)``; the closed loop
-        of plant and ``K(z)`` must be Schur stable. Matrices, lists and scalars are always gains;
-        a tuple with the shape ``(nu, nx)`` of a gain is a gain; a system without states is its
-        feedthrough gain.
+        :class:`~robust_oco_cert.loop_components.Baseline`, a tuple ``(A_K, B_K, C_K, D_K)``, a
+        python-control or scipy discrete system), giving ``u_base = −y_K = −(C_K x_K + D_K x)``;
+        the closed loop of plant and ``K(z)`` must be Schur stable. Matrices, lists and scalars
+        are always gains; a tuple with the shape ``(nu, nx)`` of a gain is a gain; a system
+        without states is its feedthrough gain.
     H : int
         Learning horizon (FIR length), ``H ≥ 1``.
     eta : float
@@ -305,9 +305,10 @@ class OCOController:
 
     @property
     def baseline(self) -> Baseline:
-        """The baseline controller as a :class:`~robust_oco_cert.loop_components.Baseline` (``u = −y_K``).
+        """The baseline controller (``u = −y_K``).
 
-        For a static gain, a system without states and feedthrough ``K``.
+        A :class:`~robust_oco_cert.loop_components.Baseline`; for a static gain, a system
+        without states and feedthrough ``K``.
         """
         if self._base is None:
             n = self._nx

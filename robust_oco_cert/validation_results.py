@@ -41,7 +41,7 @@ class AdversarialRuns:
         That period ``p``.
     diverged : ndarray of bool
         ``exact_rate > log(1 + WITNESS_MARGIN)``: repeating the period provably diverges
-        (:data:`robust_oco_cert.jsr.WITNESS_MARGIN` covers the rounding).
+        (:data:`robust_oco_cert.matrix_products.WITNESS_MARGIN` covers the rounding).
     T : int
         Simulated horizon.
 
@@ -156,7 +156,7 @@ class Witness:
     exact_rate : float
         ``log ρ(Π)/p`` with ``Π`` the product of ``Φ(M_t)`` over that period: ``> 0`` proves
         that repeating the period diverges (rounding covered by
-        :data:`robust_oco_cert.jsr.WITNESS_MARGIN`), whatever the simulated horizon.
+        :data:`robust_oco_cert.matrix_products.WITNESS_MARGIN`), whatever the simulated horizon.
     gains : ndarray, shape (T, nu, nx*H)
         The sequence ``M_t`` that was simulated (read-only).
     log_norm : ndarray, shape (T,)

@@ -1,0 +1,361 @@
+"""Extremal-norm certificates: upper bounds on a joint spectral radius, checked without solvers.
+
+* :class:`QuadraticNorm` — ``P ≻ 0`` with ``Π' P Π ⪯ γ² P`` for every product ``Π`` of length
+  ``k`` (a semidefinite program solved by cvxpy/Clarabel, bisection on ``γ``): ``JSR ≤ γ^{1/k}``.
+* :class:`PolytopeNorm` — the invariant polytope of Guglielmi and Protasov (Found. Comput. Math.
+  13, 2013) grown from the leading eigenvector of a candidate product; when it closes it proves
+  that the candidate is spectrum-maximising.
+
+Both bounds are recomputed from the stored floating-point data with explicit rounding margins
+(module docstring of :mod:`~robust_oco_cert.jsr`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._solvers import solve as solve_problem
+from ._validation import check_count, read_only
+from .exceptions import DimensionError, SolverError
+from .matrix_products import (
+    as_family,
+    check_sequence,
+    primitive,
+    product,
+    product_rate,
+    products_with_error,
+)
+from .rounding import UNIT_ROUNDOFF, gamma_n
+
+__all__ = ["QuadraticNorm", "PolytopeNorm", "polytope_norm", "quadratic_norm",
+           "invariant_polytope", "quadratic_certificate"]
+
+#: Relative slack with which an image counts as inside the polytope (enters the bound).
+_INSIDE_TOL = 1e-10
+#: Relative width of the bisection on ``γ`` of the quadratic norm.
+_GAMMA_RTOL = 1e-6
+
+
+# --------------------------------------------------------------------------------------------
+# certificates
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class QuadraticNorm:
+    """Quadratic extremal-norm certificate ``‖x‖_P = sqrt(x' P x)`` on products of one length.
+
+    Certifies ``JSR ≤ (max_{Π ∈ Σ^k} ‖Π‖_P)^{1/k}``.
+
+    Attributes
+    ----------
+    P : ndarray, shape (n, n)
+        Symmetric positive definite matrix of the norm (read-only).
+    length : int
+        Length ``k`` of the products the norm is checked on.
+    gamma : float
+        Value of ``max ‖Π‖_P`` the solver aimed at (the certified value is :meth:`bound`).
+
+    Examples
+    --------
+    >>> c = QuadraticNorm(P=np.eye(2), length=1, gamma=0.5)
+    >>> round(c.bound([[[0.5, 0.0], [0.0, 0.25]]]), 12)
+    0.5
+    """
+
+    P: np.ndarray
+    length: int
+    gamma: float
+
+    def bound(self, matrices: Any) -> float:
+        """Certified upper bound on the JSR of ``matrices``, recomputed without any solver.
+
+        Returns ``inf`` if ``P`` cannot be shown positive definite.
+        """
+        A = as_family(matrices)
+        P = 0.5 * (self.P + self.P.T)
+        n = P.shape[0]
+        if A.shape[1] != n:
+            raise DimensionError(f"matrices must be {n} x {n} for this norm; found {A.shape[1:]}")
+        ev = np.linalg.eigvalsh(P)
+        pe = 4 * n * UNIT_ROUNDOFF * float(np.linalg.norm(P))
+        p_lo, p_hi = float(ev[0]) - pe, float(ev[-1]) + pe
+        if not p_lo > 0:
+            return math.inf
+        X, _, err = products_with_error(A, self.length)
+        g2 = max(self.gamma, 1e-300) ** 2
+        worst = 0.0
+        for Xi, Ei in zip(X, err, strict=True):
+            S = g2 * P - Xi.T @ P @ Xi
+            S = 0.5 * (S + S.T)
+            Se = gamma_n(2 * n + 2) * (g2 * np.abs(P) + np.abs(Xi).T @ np.abs(P) @ np.abs(Xi))
+            s_lo = float(np.linalg.eigvalsh(S)[0]) - float(np.linalg.norm(Se)) \
+                - 4 * n * UNIT_ROUNDOFF * float(np.linalg.norm(S))
+            q2 = g2 - s_lo / p_hi if s_lo >= 0 else g2 - s_lo / p_lo
+            # rounding of the product itself: ||Π - fl(Π)||_P <= sqrt(p_hi/p_lo) ||E||_2
+            q = math.sqrt(max(q2, 0.0)) + math.sqrt(p_hi / p_lo) * float(np.linalg.norm(Ei))
+            worst = max(worst, q)
+        return worst ** (1.0 / self.length) * (1.0 + 4 * UNIT_ROUNDOFF)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready data."""
+        return {"kind": "quadratic", "P": self.P.tolist(), "length": self.length,
+                "gamma": self.gamma}
+
+
+@dataclass(frozen=True, eq=False)
+class PolytopeNorm:
+    """Polytope extremal-norm certificate: the unit ball is ``absconv{±v_1, …, ±v_N}``.
+
+    For every matrix ``A_i`` and vertex ``v_j`` it stores coefficients ``c_ij`` with
+    ``A_i v_j ≈ V c_ij``; then ``‖A_i v_j‖_P ≤ ‖c_ij‖_1 + ‖A_i v_j − V c_ij‖_P`` and, the
+    polytope containing ``±`` the columns of the basis ``V_B`` (``n`` vertices), ``‖r‖_P ≤
+    ‖V_B^{-1} r‖_1 ≤ sqrt(n) ‖r‖_2 / σ_min(V_B)``. With rounding margins on the recomputed
+    residuals and on ``σ_min`` this certifies ``JSR ≤ max_i ‖A_i‖_P``.
+
+    Attributes
+    ----------
+    V : ndarray, shape (n, N)
+        Vertices (columns, read-only).
+    coefficients : tuple of scipy.sparse.csc_matrix, shape (N, N)
+        ``coefficients[i][:, j] = c_ij``.
+    basis : tuple of int
+        ``n`` columns of ``V`` that form a basis of ``R^n``.
+    candidate : tuple of int
+        Index sequence of the product whose leading eigenvector generated the polytope.
+
+    Examples
+    --------
+    >>> import scipy.sparse as sp
+    >>> V = np.eye(2)
+    >>> C = (sp.csc_matrix(np.diag([0.5, 0.25])),)
+    >>> round(PolytopeNorm(V=V, coefficients=C, basis=(0, 1), candidate=(0,)).bound(
+    ...     [[[0.5, 0.0], [0.0, 0.25]]]), 12)
+    0.5
+    """
+
+    V: np.ndarray
+    coefficients: tuple[Any, ...]
+    basis: tuple[int, ...]
+    candidate: tuple[int, ...]
+
+    @property
+    def n_vertices(self) -> int:
+        """Number of vertex pairs ``±v_j``."""
+        return int(self.V.shape[1])
+
+    def bound(self, matrices: Any) -> float:
+        """Certified upper bound on ``max_i ‖A_i‖_P`` (hence on the JSR), solver-free.
+
+        Returns ``inf`` if the basis cannot be shown invertible.
+        """
+        A = as_family(matrices)
+        V = self.V
+        n, N = V.shape
+        if A.shape[1] != n or len(self.coefficients) != A.shape[0]:
+            raise DimensionError(
+                f"the certificate is for {len(self.coefficients)} matrices of size {n}; found "
+                f"{A.shape[0]} of size {A.shape[1]}"
+            )
+        sv = np.linalg.svd(V[:, list(self.basis)], compute_uv=False)
+        s_min = float(sv[-1]) - 10 * n * UNIT_ROUNDOFF * float(sv[0])
+        if not s_min > 0:
+            return math.inf
+        to_p = math.sqrt(n) / s_min
+        absV = np.abs(V)
+        worst = 0.0
+        for Ai, Ci in zip(A, self.coefficients, strict=True):
+            C = Ci.toarray()
+            X = Ai @ V
+            R = X - V @ C
+            err = gamma_n(n + N + 1) * (np.abs(Ai) @ absV + absV @ np.abs(C))
+            r2 = np.sqrt((R**2).sum(axis=0)) + np.sqrt((err**2).sum(axis=0))
+            c1 = np.abs(C).sum(axis=0) * (1.0 + gamma_n(N))
+            worst = max(worst, float((c1 + to_p * r2 * (1.0 + gamma_n(n))).max()))
+        return worst * (1.0 + 4 * UNIT_ROUNDOFF)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready data (coefficients as ``(row, column, value)`` triplets per matrix)."""
+        coo = [c.tocoo() for c in self.coefficients]
+        return {"kind": "polytope", "V": self.V.tolist(), "basis": list(self.basis),
+                "candidate": list(self.candidate),
+                "coefficients": [[c.row.tolist(), c.col.tolist(), c.data.tolist()] for c in coo]}
+
+
+# --------------------------------------------------------------------------------------------
+# upper bound 1: invariant polytope
+# --------------------------------------------------------------------------------------------
+def _absconv_coeffs(V: np.ndarray, x: np.ndarray) -> tuple[float, np.ndarray] | None:
+    """``min ‖c‖_1 s.t. V c = x`` by an LP (HiGHS); ``None`` if the LP fails."""
+    N = V.shape[1]
+    from scipy.optimize import linprog  # lazy: keeps the package import light
+
+    res = linprog(np.ones(2 * N), A_eq=np.hstack([V, -V]), b_eq=x, bounds=(0, None),
+                  method="highs")
+    if res.status != 0:
+        return None
+    c = res.x[:N] - res.x[N:]
+    return float(np.abs(c).sum()), c
+
+
+def polytope_norm(
+    matrices: Any, candidate: Sequence[int], *, max_vertices: int = 2000
+) -> PolytopeNorm | None:
+    """Run the invariant-polytope algorithm from the product ``candidate``.
+
+    Returns the certificate if the polytope closes within ``max_vertices`` vertices (then
+    ``JSR = ρ(Π)^{1/k}``, up to the margin of :meth:`PolytopeNorm.bound`), else ``None``.
+
+    Examples
+    --------
+    >>> A = [[[1.0, 1.0], [0.0, 1.0]], [[1.0, 0.0], [1.0, 1.0]]]
+    >>> c = polytope_norm(A, [0, 1])
+    >>> c.n_vertices, round(c.bound(A), 9)
+    (4, 1.618033989)
+    """
+    A = as_family(matrices)
+    seq = primitive(check_sequence(candidate, A.shape[0]))
+    max_vertices = check_count(max_vertices, "max_vertices", minimum=1, maximum=10**5)
+    return invariant_polytope(A, seq, max_vertices)
+
+
+def invariant_polytope(
+    A: np.ndarray, seq: tuple[int, ...], max_vertices: int
+) -> PolytopeNorm | None:
+    """Guglielmi–Protasov algorithm with the candidate ``seq``; ``None`` if it does not close."""
+    m, n, _ = A.shape
+    lam = product_rate(A, seq)
+    if not lam > 0:
+        return None
+    An = A / lam
+    Pi = product(An, seq)
+    w, vec = np.linalg.eig(Pi)
+    order = np.argsort(-np.abs(w))
+    lead = w[order[0]]
+    if abs(lead.imag) > 1e-9 * abs(lead):
+        return None  # complex leading eigenvalue: a real polytope cannot be invariant
+    v = np.real(vec[:, order[0]])
+    v /= np.linalg.norm(v)
+    verts = [v]
+    for s in seq[:-1]:
+        v = An[s] @ v
+        verts.append(v)
+    V = np.array(verts).T
+    queue = list(range(V.shape[1]))
+    cols: list[list[tuple[int, np.ndarray]]] = [[] for _ in range(m)]  # (vertex j, coeffs)
+    while queue:
+        j = queue.pop(0)
+        X = An @ V[:, j]  # (m, n)
+        for i in range(m):
+            x = X[i]
+            got = _absconv_coeffs(V, x)
+            if got is not None and got[0] <= 1.0 + _INSIDE_TOL:
+                cols[i].append((j, got[1]))
+                continue
+            if V.shape[1] >= max_vertices:
+                return None
+            V = np.hstack([V, x[:, None]])
+            c = np.zeros(V.shape[1])
+            c[-1] = 1.0
+            cols[i].append((j, c))
+            queue.append(V.shape[1] - 1)
+    if np.linalg.matrix_rank(V) < n:
+        return None
+    # basis: n columns by QR with pivoting
+    import scipy.sparse as sp
+    from scipy.linalg import qr  # lazy: keeps the package import light
+
+    _, _, piv = qr(V, pivoting=True, mode="economic")
+    basis = tuple(int(p) for p in sorted(piv[:n]))
+    N = V.shape[1]
+    coeffs = []
+    for i in range(m):
+        C = np.zeros((N, N))
+        for j, c in cols[i]:
+            C[: c.size, j] = lam * c
+        coeffs.append(sp.csc_matrix(C))
+    return PolytopeNorm(V=read_only(V, dtype=None), coefficients=tuple(coeffs), basis=basis,
+                        candidate=seq)
+
+
+# --------------------------------------------------------------------------------------------
+# upper bound 2: quadratic norm on lifted products
+# --------------------------------------------------------------------------------------------
+class _QuadraticProblem:
+    """``exists P ⪰ I : X_i' P X_i ⪯ g2 P`` for every ``i``, with ``g2`` a parameter."""
+
+    def __init__(self, X: np.ndarray) -> None:
+        import cvxpy as cp
+
+        n = X.shape[1]
+        self.P = cp.Variable((n, n), symmetric=True)
+        self.g2 = cp.Parameter(nonneg=True)
+        cons = [self.P >> np.eye(n)]
+        for Xi in X:
+            S = self.g2 * self.P - Xi.T @ self.P @ Xi
+            cons.append(0.5 * (S + S.T) >> 0)
+        cons.append(cp.trace(self.P) <= 1e6 * n)
+        self.prob = cp.Problem(cp.Minimize(0), cons)
+
+    def solve(self, g2: float) -> np.ndarray | None:
+        self.g2.value = g2
+        try:  # a failed or infeasible solve only means "no norm at this gamma": nothing is trusted
+            solve_problem(self.prob, "CLARABEL", what="the quadratic-norm SDP of the JSR bound",
+                  hint="the bound falls back to a larger gamma")
+        except SolverError:
+            return None
+        if self.P.value is None:
+            return None
+        return np.array(self.P.value)
+
+
+def quadratic_norm(matrices: Any, gamma: float, *, length: int = 1) -> QuadraticNorm | None:
+    """Solve ``P ⪰ I, Π' P Π ⪯ γ² P`` for the products of one length (cvxpy, Clarabel).
+
+    Returns the candidate norm (check it with :meth:`QuadraticNorm.bound`: the solver's claim
+    is not trusted) or ``None`` if the solver finds no such ``P``.
+
+    Examples
+    --------
+    >>> q = quadratic_norm([[[0.5, 1.0], [0.0, 0.5]]], 0.9)
+    >>> q is not None and q.bound([[[0.5, 1.0], [0.0, 0.5]]]) < 0.91
+    True
+    """
+    A = as_family(matrices)
+    length = check_count(length, "length", minimum=1, maximum=16)
+    X, _, _ = products_with_error(A, length)
+    P = _QuadraticProblem(X).solve(float(gamma) ** (2 * length))
+    if P is None:
+        return None
+    return QuadraticNorm(P=read_only(0.5 * (P + P.T), dtype=None), length=length,
+                         gamma=float(gamma) ** length)
+
+
+def quadratic_certificate(A: np.ndarray, k: int, lower: float) -> QuadraticNorm:
+    """Best quadratic norm on the products of length ``k`` (bisection on ``γ``), certified."""
+    X, _, _ = products_with_error(A, k)
+    scale = lower**k if lower > 0 else float(np.linalg.norm(X, 2, axis=(1, 2)).max()) or 1.0
+    Xs = X / scale
+    hi = float(np.linalg.norm(Xs, 2, axis=(1, 2)).max()) * (1 + 1e-9)
+    lo = 1.0 - 1e-12 if lower > 0 else 0.0
+    best = QuadraticNorm(P=read_only(np.eye(A.shape[1]), dtype=None), length=k, gamma=hi * scale)
+    best_up = best.bound(A)
+    prob = _QuadraticProblem(Xs)
+    while hi - lo > _GAMMA_RTOL * hi:
+        mid = 0.5 * (lo + hi)
+        P = prob.solve(mid**2)
+        if P is None:
+            lo = mid
+            continue
+        cand = QuadraticNorm(P=read_only(0.5 * (P + P.T), dtype=None), length=k, gamma=mid * scale)
+        up = cand.bound(A)
+        if up < best_up:
+            best, best_up = cand, up
+        if up ** k <= mid * scale * (1 + 1e-6):
+            hi = mid
+        else:  # the solver's P does not verify at this level: do not go lower
+            break
+    return best

@@ -1,0 +1,240 @@
+"""Products of a finite set of matrices, and the search for the largest growth rate.
+
+:func:`product` and :func:`product_rate` evaluate one product and its growth rate
+``ρ(Π)^{1/k}`` (without overflow, :class:`RunningProduct`); :func:`products_with_error` forms
+all products of one length with an entrywise bound on their rounding error, for the certificates
+of :mod:`~robust_oco_cert.extremal_norms`; :func:`best_products` is the branch-and-bound
+search for a spectrum-maximising product, the lower bound of :func:`~robust_oco_cert.jsr.jsr`
+(G. Gripenberg, "Computing the joint spectral radius", Linear Algebra Appl. 234, 1996).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ._validation import as_finite_array
+from .exceptions import DimensionError, InputError
+from .rounding import gamma_n
+
+__all__ = ["WITNESS_MARGIN", "as_family", "best_products", "check_sequence", "primitive",
+           "product", "product_rate", "products_with_error", "RunningProduct"]
+
+#: Margin by which ``ρ(Π)^{1/k}`` must exceed 1 before a product is called diverging (covers
+#: the rounding of the rescaled product and of one eigenvalue computation).
+WITNESS_MARGIN = 1e-10
+#: Products evaluated by the lower-bound search (total budget) and kept per level.
+_SEARCH_BUDGET = 200_000
+_SEARCH_KEEP = 2_000
+
+
+def as_family(matrices: Any) -> np.ndarray:
+    """Return ``matrices`` as a read-only ``(m, n, n)`` float array (checked)."""
+    arr = as_finite_array(list(matrices) if not isinstance(matrices, np.ndarray)
+                          else matrices, "matrices")
+    if arr.ndim == 2:
+        arr = arr[None]
+    if arr.ndim != 3 or arr.shape[0] == 0 or arr.shape[1] != arr.shape[2] or arr.shape[1] == 0:
+        raise DimensionError(
+            "matrices must be a non-empty sequence of square matrices of one size (shape "
+            f"(m, n, n)); found shape {arr.shape}"
+        )
+    out = np.array(arr, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
+def product(matrices: Any, sequence: Sequence[int]) -> np.ndarray:
+    """Return ``A_{s_k} ⋯ A_{s_2} A_{s_1}`` for the index sequence ``s`` (``s_1`` applied first).
+
+    Parameters
+    ----------
+    matrices : array_like, shape (m, n, n)
+        The family.
+    sequence : sequence of int
+        Indices into ``matrices``, in the order they act.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+
+    Examples
+    --------
+    >>> product([[[1.0, 1.0], [0.0, 1.0]], [[1.0, 0.0], [1.0, 1.0]]], [0, 1]).tolist()
+    [[1.0, 1.0], [1.0, 2.0]]
+    """
+    A = as_family(matrices)
+    seq = check_sequence(sequence, A.shape[0])
+    P = np.eye(A.shape[1])
+    for s in seq:
+        P = A[s] @ P
+    return P
+
+
+def product_rate(matrices: Any, sequence: Sequence[int]) -> float:
+    """Return ``ρ(Π)^{1/k}`` of the product of :func:`product` (rescaled, no overflow).
+
+    Examples
+    --------
+    >>> round(product_rate([[[1.0, 1.0], [0.0, 1.0]], [[1.0, 0.0], [1.0, 1.0]]], [0, 1]), 10)
+    1.6180339887
+    """
+    A = as_family(matrices)
+    seq = check_sequence(sequence, A.shape[0])
+    acc = RunningProduct(A.shape[1])
+    for s in seq:
+        acc.push(A[s][None])
+    return math.exp(float(acc.log_rate()[0]))
+
+
+class RunningProduct:
+    """Products ``Π_b = F_k^{(b)} ⋯ F_1^{(b)}`` of a batch, built one factor at a time.
+
+    Each product is held as ``P_b exp(s_b)`` with ``max |P_b| = 1`` (no overflow);
+    :meth:`log_rate` returns ``log ρ(Π_b) / k``, the growth rate per factor of the periodic
+    sequence that repeats the ``k`` factors pushed.
+
+    Parameters
+    ----------
+    n : int
+        Size of the square factors.
+    batch : int, optional
+        Number of products kept side by side.
+
+    Examples
+    --------
+    >>> acc = RunningProduct(2)
+    >>> for F in ([[1.0, 1.0], [0.0, 1.0]], [[1.0, 0.0], [1.0, 1.0]]):
+    ...     acc.push(np.array([F]))
+    >>> round(float(np.exp(acc.log_rate()[0])), 10)
+    1.6180339887
+    """
+
+    def __init__(self, n: int, batch: int = 1) -> None:
+        self.P = np.tile(np.eye(n), (batch, 1, 1))
+        self.log_scale = np.zeros(batch)
+        self.k = 0
+
+    def push(self, F: np.ndarray) -> None:
+        """Multiply every product by its next factor, ``F`` of shape ``(batch, n, n)``."""
+        P = F @ self.P
+        s = np.abs(P).max(axis=(1, 2))
+        with np.errstate(divide="ignore"):
+            self.log_scale = self.log_scale + np.log(s)
+        self.P = P / np.where(s > 0, s, 1.0)[:, None, None]
+        self.k += 1
+
+    def log_rate(self) -> np.ndarray:
+        """``log ρ(Π_b) / k`` per product (``-inf`` for a nilpotent or zero product)."""
+        if self.k == 0:
+            raise InputError("no factor was pushed: the product is the identity")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rho = np.abs(np.linalg.eigvals(self.P)).max(axis=1)
+            out = (np.log(rho) + self.log_scale) / self.k
+        return np.where(np.isneginf(self.log_scale) | (rho == 0.0), -np.inf, out)
+
+
+def check_sequence(sequence: Sequence[int], m: int) -> tuple[int, ...]:
+    """Return ``sequence`` as a tuple of indices into ``m`` matrices (checked)."""
+    try:
+        seq = tuple(int(s) for s in sequence)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"sequence must be a sequence of integers; found {sequence!r}") from exc
+    if not seq or min(seq) < 0 or max(seq) >= m:
+        raise InputError(
+            f"sequence must be a non-empty sequence of indices in [0, {m - 1}]; found {seq!r}"
+        )
+    return seq
+
+
+def products_with_error(A: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All ``m^k`` products of length ``k``, their index codes and an entrywise error bound.
+
+    ``|fl(Π) − Π| ≤ ((1 + γ_n)^{k−1} − 1) |A_{s_k}| ⋯ |A_{s_1}|`` (Higham, Lemma 3.5), the
+    absolute product computed in floating point and inflated by ``(1 + γ_n)^k``.
+    """
+    m, n, _ = A.shape
+    P, Q = A.copy(), np.abs(A)
+    codes = np.arange(m)[:, None]
+    for _ in range(k - 1):
+        P = np.einsum("aij,bjk->abik", A, P).reshape(-1, n, n)
+        Q = np.einsum("aij,bjk->abik", np.abs(A), Q).reshape(-1, n, n)
+        codes = np.concatenate((np.tile(codes, (m, 1)), np.repeat(np.arange(m),
+                                                                  codes.shape[0])[:, None]), 1)
+    g = (1.0 + gamma_n(n)) ** k
+    return P, codes, (g ** (k - 1) - 1.0) * g * Q if k > 1 else np.zeros_like(Q)
+
+
+# --------------------------------------------------------------------------------------------
+# lower bound: branch and bound over products
+# --------------------------------------------------------------------------------------------
+def primitive(seq: tuple[int, ...]) -> tuple[int, ...]:
+    """Return the shortest period of ``seq`` (``(0, 1, 0, 1)`` -> ``(0, 1)``)."""
+    n = len(seq)
+    for p in range(1, n + 1):
+        if n % p == 0 and seq == seq[:p] * (n // p):
+            return seq[:p]
+    return seq
+
+
+def best_products(
+    matrices: Any, *, max_length: int = 16, budget: int = _SEARCH_BUDGET,
+    keep: int = _SEARCH_KEEP,
+) -> tuple[float, tuple[int, ...]]:
+    """Largest ``ρ(Π)^{1/k}`` found by branch and bound over products (a lower bound on the JSR).
+
+    Level ``k`` extends the kept products of level ``k − 1`` by every matrix. A product is kept
+    while ``min_{j ≤ k} ‖Π_j‖_2^{1/j}`` over its prefixes exceeds the current lower bound; at
+    most ``keep`` per level, the largest first. The search stops at ``max_length``, when no
+    product is kept, or when ``budget`` products have been evaluated. What it returns is a
+    *found* product: the bound it gives is valid whatever the pruning.
+
+    Returns
+    -------
+    rate : float
+        ``ρ(Π)^{1/k}`` of the best product.
+    sequence : tuple of int
+        Its primitive index sequence.
+    """
+    A = as_family(matrices)
+    m, n, _ = A.shape
+    P = A.copy()
+    codes = np.arange(m)[:, None]
+    log_scale = np.zeros(m)
+    with np.errstate(divide="ignore"):
+        nrm = np.linalg.norm(P, 2, axis=(1, 2))
+        bound = np.log(nrm)
+        rate = np.log(np.abs(np.linalg.eigvals(P)).max(axis=1))
+    best_i = int(np.argmax(rate))
+    best, best_seq = float(rate[best_i]), (best_i,)
+    used = m
+    for k in range(2, max_length + 1):
+        alive = bound > best + 1e-12
+        if not alive.any() or used >= budget:
+            break
+        idx = np.flatnonzero(alive)
+        if idx.size > keep:
+            idx = idx[np.argsort(-bound[idx])[:keep]]
+        P, codes, log_scale, bound = P[idx], codes[idx], log_scale[idx], bound[idx]
+        # normalise to avoid overflow: P holds Π / exp(log_scale)
+        s = np.abs(P).max(axis=(1, 2))
+        s = np.where(s > 0, s, 1.0)
+        P = P / s[:, None, None]
+        log_scale = log_scale + np.log(s)
+        P = np.einsum("aij,bjk->abik", A, P).reshape(-1, n, n)
+        codes = np.concatenate((np.tile(codes, (m, 1)),
+                                np.repeat(np.arange(m), codes.shape[0])[:, None]), axis=1)
+        log_scale = np.tile(log_scale, m)
+        bound = np.tile(bound, m)
+        used += P.shape[0]
+        with np.errstate(divide="ignore"):
+            bound = np.minimum(bound, (np.log(np.linalg.norm(P, 2, axis=(1, 2))) + log_scale) / k)
+            rate = (np.log(np.abs(np.linalg.eigvals(P)).max(axis=1)) + log_scale) / k
+        i = int(np.argmax(rate))
+        if rate[i] > best + 1e-13:
+            best, best_seq = float(rate[i]), tuple(int(c) for c in codes[i])
+    seq = primitive(best_seq)
+    return product_rate(matrices, seq), seq
