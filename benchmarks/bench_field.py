@@ -14,7 +14,8 @@ For each size, in the same run:
   horizon (or, if ``certify_margin`` refused, the horizon at which ``rho(A - B K)^k`` falls below
   ``1e-12``, marked ``est``) followed by the sums of ``|h|`` (``N_ij`` and the row-sum norm);
 - the ratio ``python-control time / certify_margin time`` (above 1: the certified route is
-  faster).
+  faster; ``> r`` when python-control was stopped at the time limit, ``r = limit / certify
+  time``).
 
 Each measurement runs in a child process with a time limit (``--time-limit`` seconds); one that
 exceeds it is stopped and reported as ``timeout``. Timings depend on the load of the machine:
@@ -47,6 +48,8 @@ from robust_oco_cert.examples import flexible_structure  # noqa: E402
 DELTA = 0.05
 #: Default sizes (states); each is 2 n_modes.
 SIZES = (20, 100, 400, 1000)
+#: End-to-end time targets (seconds) by number of states, each certified to rtol <= 1e-9.
+TIME_TARGETS = {400: 3.0, 1000: 20.0}
 #: Relative size of ``rho^k`` that defines the estimated horizon when certify_margin refused.
 EST_TAIL = 1e-12
 
@@ -140,6 +143,9 @@ def main() -> int:
         ok_c, ok_p = "seconds" in cert and "timeout" not in cert and "error" not in cert, \
             "norm" in ctrl
         ratio = ctrl["seconds"] / cert["seconds"] if ok_c and ok_p else math.nan
+        # python-control stopped at the time limit: the ratio is at least limit / certify time
+        ratio_s = (f"{'>' + format(args.time_limit / cert['seconds'], '.0f'):>7}"
+                   if ok_c and "timeout" in ctrl else f"{ratio:>7.2f}")
         if "timeout" in cert:
             status = f"certify_margin: timeout after {args.time_limit:g} s"
         elif "error" in cert:
@@ -156,11 +162,30 @@ def main() -> int:
         ps = f"{ctrl['seconds']:.2f}" if ok_p else "timeout" if "timeout" in ctrl else "-"
         print(f"{n:>6} {fs.spectral_radius:>11.7f} {gen:>7.1f} "
               f"{str(horizon) + (' est' if est else ''):>9} {rt:>9} {cs:>10} {ps:>10} "
-              f"{ratio:>7.2f}  {status}", flush=True)
+              f"{ratio_s}  {status}", flush=True)
         rows.append({"states": n, "rho": fs.spectral_radius, "generate_s": gen,
                      "horizon": horizon, "horizon_estimated": est, "certify": cert,
                      "control": ctrl, "ratio": ratio})
     print(f"load average {os.getloadavg()[0]:.2f} (1 min) at end")
+    for row in rows:
+        cert, n = row["certify"], row["states"]
+        ok_c = "seconds" in cert and "achieved_rtol" in cert
+        budget = TIME_TARGETS.get(n)
+        if budget is not None:
+            met = ok_c and cert["seconds"] <= budget and cert["achieved_rtol"] <= 1e-9
+            got = (f"{cert['seconds']:.2f} s, rtol {cert['achieved_rtol']:.1e}" if ok_c
+                   else "not certified")
+            print(f"target {n} states: certified to rtol <= 1e-9 in <= {budget:g} s: "
+                  f"{'met' if met else 'MISSED'} ({got})")
+        ctrl = row["control"]
+        if n >= 100 and ok_c and "error" in ctrl:
+            print(f"target {n} states: >= 10x python-control's route: no ratio (the route "
+                  f"failed: {ctrl['error'][:60]})")
+        elif n >= 100 and ok_c:
+            low = (ctrl["seconds"] if "norm" in ctrl else args.time_limit) / cert["seconds"]
+            print(f"target {n} states: >= 10x python-control's route: "
+                  f"{'met' if low >= 10 else 'MISSED'} ({'' if 'norm' in ctrl else '> '}"
+                  f"{low:.0f}x)")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2, default=str))
     return 0
