@@ -230,3 +230,26 @@ def test_default_returns_the_modal_bracket_when_blocked_powers_cannot_certify(mo
     monkeypatch.setattr(norms, "MODAL_MIN_STATES", 10**9)
     with pytest.raises(NumericalError, match="Stein"):  # the blocked powers alone
         linf_induced_norm(G)
+
+
+def test_modal_bracket_against_the_exact_dc_gain_at_rho_09999() -> None:
+    # a positive A, B, C has a positive impulse response, so N = C (I - A)^-1 B exactly:
+    # solved in 40-digit mpmath from the floating-point matrices; rho = 0.9999 needs ~2e5
+    # terms, where the rounding of the sums and of the basis must stay far below 1e-9
+    rng = np.random.default_rng(7)
+    n = 40
+    A = rng.random((n, n))
+    A *= 0.9999 / np.max(np.abs(np.linalg.eigvals(A)))
+    B, C = rng.random((n, 2)), rng.random((3, n))
+    nb = linf_induced_norm((A, B, C, np.zeros((3, 2))))
+    assert nb.horizon > 10**5 and nb.achieved_rtol <= 1e-9
+    with mpmath.workdps(40):
+        M = mpmath.eye(n) - mpmath.matrix(A.tolist())
+        cols = [mpmath.lu_solve(M, mpmath.matrix(B[:, j].tolist())) for j in range(2)]
+        for i in range(3):
+            for j in range(2):
+                exact = mpmath.fsum(mpmath.mpf(float(C[i, k])) * cols[j][k] for k in range(n))
+                assert mpmath.mpf(nb.entrywise_lower[i, j]) <= exact
+                assert exact <= mpmath.mpf(nb.entrywise_upper[i, j])
+                # the upper end: the margin and the tail bound's slack, both tiny
+                assert nb.entrywise_upper[i, j] - exact <= 1e-10 * exact
