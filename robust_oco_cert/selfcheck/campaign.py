@@ -24,6 +24,7 @@ from ..exceptions import (
 )
 from ..lft import Interconnection, build_lft, closed_loop_with_delta
 from ..norms import linf_induced_norm
+from ..rounding import UNIT_ROUNDOFF
 from ..search import certify, known_delta_beta, max_beta, small_gain
 from ..systems import DiscreteSystem
 from .attacks import ADVERSARIES, DELTA_KINDS, a_priori_bounds, closed_loop_runs, random_delta
@@ -50,6 +51,13 @@ from .truth import (
     theorem2_beta,
     truth_bracket,
 )
+
+#: Largest ``beta u T`` at which a closed-loop run still simulates the certified loop: the
+#: simulator's rounding (``u`` per step, of the estimate ``w_hat`` among others) reaches the
+#: gains multiplied by ``beta``, so for larger ``beta`` a double-precision run is a different
+#: loop from the one certified (a certified beta that large arises where the loop does not
+#: depend on the gains, e.g. ``delta = 0`` with the one-step estimator: the cap).
+FLOAT_SIMULATION_LIMIT = 1e-6
 
 #: Margin above 1 of ``ρ(Π)^{1/k}`` that counts as a diverging product (rounding of products of
 #: at most 12 small matrices and of one eigenvalue computation).
@@ -169,6 +177,12 @@ def _closed_loop(
     if c2.certified:
         levels.append((b2, c2))
     T = opts.T * (10 if case.description.startswith("lightly damped") else 1)
+    for beta, _ in levels:
+        if beta * UNIT_ROUNDOFF * T > FLOAT_SIMULATION_LIMIT:
+            tally.findings.append(
+                f"closed loop not run at beta={beta!r}: beta u T = {beta * UNIT_ROUNDOFF * T:.2g}"
+                f" > {FLOAT_SIMULATION_LIMIT:g}, beyond what a double-precision run resolves")
+    levels = [(b, c) for b, c in levels if b * UNIT_ROUNDOFF * T <= FLOAT_SIMULATION_LIMIT]
     known_delta: DiscreteSystem | None = None
     for beta, c in levels:
         deltas, advs = [], []
