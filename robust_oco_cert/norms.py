@@ -491,7 +491,8 @@ def _run_part(A: np.ndarray, B: np.ndarray, C: np.ndarray, absD: np.ndarray,
         return up - lo
 
     def met(res: SumsState) -> bool:
-        return width(res) <= target * gap(res)[1] + atol
+        lo, up = gap(res)
+        return up - lo <= target * up + atol
 
     modal = modal_sums(A, B, C, max_horizon - 1, met) if n >= MODAL_MIN_STATES else None
     if modal is not None and met(modal):
