@@ -7,9 +7,11 @@ matrices of size 10).
 
 For each plant one cold call (the boundary is not cached) is timed; printed are the certified
 ``beta``, the witness ``beta_upper``, the width ``beta_upper / beta - 1``, the certificate kind,
-the witness period, the time, and the ratios to the targets (width <= 1e-3 in <= 10 s for the
-paper example, <= 1e-2 in <= 60 s for the two-mass-spring plant). The anchor is the target:
-ratio = measured / target, <= 1 meets it. ``uptime`` load is printed: the machine is shared.
+the witness period, the time, how far the proven witness end lies above the floating-point
+crossing ``ρ(Π(β)) = 1`` of the same sequence, and the ratios to the targets (width <= 1e-3
+in <= 10 s for the paper example, <= 1e-2 in <= 60 s for the two-mass-spring plant). The
+anchor is the target: ratio = measured / target, <= 1 meets it. ``uptime`` load is printed:
+the machine is shared.
 
 Run from the repository root: ``python benchmarks/bench_jsr.py [--plants output scaled tms]
 [--json out.json]``.
@@ -30,7 +32,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # run from a checkout
 
 from robust_oco_cert import lai_seiler  # noqa: E402
-from robust_oco_cert.boundary import stability_boundary  # noqa: E402
+from robust_oco_cert.boundary import marginal_beta, stability_boundary  # noqa: E402
+from robust_oco_cert.matrix_products import product_rate  # noqa: E402
 from robust_oco_cert.structure import block_diagonal  # noqa: E402
 
 #: (width, seconds) targets per plant.
@@ -77,7 +80,13 @@ def main() -> None:
                "certificate": kind, "period": b.witness_period, "seconds": dt,
                "width_ratio": b.width / w_t, "time_ratio": dt / s_t,
                "constant_found": b.constant.beta, "verified": b.verify()}
+        # how far the proven witness end lies above the floating-point crossing rho(Pi) = 1
+        crossing = marginal_beta(
+            lambda x, b=b: product_rate(b.loop.vertices(x), b.witness), 0.0, b.beta_upper * 1.01)[1]
+        row["proof_gap"] = b.beta_upper / crossing - 1.0
         rows.append(row)
+        print(f"{name:7s} proven witness end / floating-point crossing - 1 = "
+              f"{row['proof_gap']:.2e}")
         print(f"{name:7s} beta={b.beta:.7g} beta_upper={b.beta_upper:.7g} width={b.width:.2e} "
               f"({kind}, witness period {b.witness_period}) {dt:6.1f} s | width/target "
               f"{row['width_ratio']:.3g}, time/target {row['time_ratio']:.3g} | constant M "

@@ -80,8 +80,9 @@ from typing import Any
 import numpy as np
 
 from .lft import DeltaLoop
-from .matrix_products import WITNESS_MARGIN, RunningProduct, product_rate
+from .matrix_products import WITNESS_MARGIN, RunningProduct, product_rate, proven_rate
 from .norms import NormBound, linf_induced_norm
+from .rounding import gamma_n
 from .systems import DiscreteSystem, markov
 
 __all__ = [
@@ -164,6 +165,29 @@ class AugmentedLoop:
         if self.implicit:
             G = np.linalg.solve(np.eye(self.nu) - M @ self.Dz, G)
         return self.Az + self.Bz @ G
+
+
+def affine_error(Az: np.ndarray, Bz: np.ndarray, M: np.ndarray, Cz: np.ndarray) -> np.ndarray:
+    """Entrywise bound on the rounding of ``Az + (Bz M) Cz`` for a batch ``M`` ``(n, nu, nw)``.
+
+    ``|fl(Az + Bz M Cz) − (Az + Bz M Cz)| ≤ γ_{nu+nw+1} (|Az| + |Bz||M||Cz|)``, the right side
+    itself rounded upwards.
+    """
+    k = Bz.shape[1] + Cz.shape[0] + 1
+    S = np.abs(Az) + (np.abs(Bz) @ np.abs(M)) @ np.abs(Cz)
+    return gamma_n(k) * S * (1.0 + 2.0 * gamma_n(k + 2))
+
+
+def proven_period_rate(loop: AugmentedLoop, gains: np.ndarray) -> float:
+    """Proven lower bound on ``ρ(Φ(M_{p-1}) ⋯ Φ(M_0))^{1/p}``; ``0.0`` when none is proven.
+
+    The factors' rounding enters through :func:`affine_error`; a loop with an estimator
+    feedthrough (``D_z ≠ 0``, factors through a linear solve) is not handled (``0.0``).
+    """
+    if loop.implicit:
+        return 0.0
+    M = np.asarray(gains, float)
+    return proven_rate(loop.closed(M), affine_error(loop.Az, loop.Bz, M, loop.Cz))
 
 
 def window_realization(

@@ -21,7 +21,9 @@ polytope grows and contains ``M = 0``), so the boundary is found by bisection.
 * ``β`` is **certified**: a verified extremal norm (:mod:`robust_oco_cert.jsr`) in which every
   vertex matrix contracts;
 * ``β_upper`` has a **witness**: a periodic vertex sequence whose one-period product has spectral
-  radius ``> 1`` at ``β_upper``; repeated, it makes the true loop grow exponentially.
+  radius ``> 1`` at ``β_upper``, proven for the exact product of the exact vertex matrices
+  (:func:`robust_oco_cert.matrix_products.proven_rate`); repeated, it makes the true loop grow
+  exponentially.
 
 Between the two no claim is made; the boundary itself is where ``ρ(Π(β)) = 1`` for the
 spectrum-maximising product, not where a simulated growth rate crosses a threshold. The
@@ -41,11 +43,11 @@ from typing import Any
 import numpy as np
 
 from ._validation import check_count, check_positive, read_only
-from .adversaries import window_realization
+from .adversaries import affine_error, window_realization
 from .exceptions import InputError, NumericalError
 from .extremal_norms import PolytopeNorm, QuadraticNorm, polytope_norm, quadratic_norm
 from .lft import DeltaLoop, Estimator, build_lft, closed_loop_with_delta
-from .matrix_products import WITNESS_MARGIN, best_products, product_rate
+from .matrix_products import WITNESS_MARGIN, best_products, product_rate, proven_rate
 from .oco import MAX_H
 from .systems import as_plant
 
@@ -159,6 +161,16 @@ class SwitchedLoop:
         """``Φ(V)`` for every vertex ``V`` of :meth:`vertex_gains`."""
         return self.matrix(self.vertex_gains(beta))
 
+    def proven_rate(self, beta: float, sequence: tuple[int, ...]) -> float:
+        """Proven lower bound on ``ρ(Π)^{1/p}`` of the vertex sequence at ``beta`` (or ``0``).
+
+        The rounding of the vertex matrices enters through
+        :func:`robust_oco_cert.adversaries.affine_error`.
+        """
+        idx = list(sequence)
+        V = self.vertex_gains(beta)[idx]
+        return proven_rate(self.matrix(V), affine_error(self.Az, self.Bz, V, self.Cz))
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready data."""
         return {"Az": self.Az.tolist(), "Bz": self.Bz.tolist(), "Cz": self.Cz.tolist(),
@@ -254,7 +266,8 @@ class StabilityBoundary:
         stable (``certificate.upper < 1``).
     beta_upper : float
         Witnessed: the periodic vertex sequence ``witness`` at ``beta_upper`` has
-        ``ρ(Π)^{1/p} = witness_rate > 1`` (``nan`` if no witness was found up to ``beta_max``).
+        ``ρ(Π)^{1/p} ≥ witness_rate > 1``, proven (``nan`` if no witness was found up to
+        ``beta_max``).
     certified : bool
         Whether ``beta`` carries a verified certificate (``False`` only if even ``beta = 0``
         could not be certified, which cannot happen for a stable baseline loop).
@@ -271,7 +284,8 @@ class StabilityBoundary:
     witness : tuple of int
         Vertex indices of one period (:meth:`SwitchedLoop.vertex_gains` numbering).
     witness_rate : float
-        ``ρ(Π(beta_upper))^{1/p}``.
+        Proven lower bound on ``ρ(Π(beta_upper))^{1/p}``
+        (:meth:`SwitchedLoop.proven_rate`).
     growth : ndarray, shape (T,)
         ``log10 ‖x_t‖`` of the true loop driven by the witness sequence repeated at
         ``growth_beta`` from a unit impulse of ``d`` (empty without a witness).
@@ -325,12 +339,12 @@ class StabilityBoundary:
         """Re-check both ends without any solver.
 
         The stored extremal norm must bound the JSR of the vertex set at ``beta`` below 1, and
-        the witness product at ``beta_upper`` must have ``ρ^{1/p} > 1``.
+        the witness product at ``beta_upper`` must have a proven ``ρ^{1/p} > 1``.
         """
         A = self.loop.vertices(self.beta)
         ok = self.certificate.bound(A) < 1.0
         if self.witness:
-            ok = ok and product_rate(self.loop.vertices(self.beta_upper), self.witness) > 1.0
+            ok = ok and self.loop.proven_rate(self.beta_upper, self.witness) > 1.0
         return bool(ok)
 
     def __repr__(self) -> str:
@@ -372,27 +386,29 @@ class StabilityBoundary:
 def marginal_beta(rate: Callable[[float], float], lo: float, hi: float) -> tuple[float, float]:
     """Bracket a ``β`` where a periodic sequence becomes marginal, ``ρ(Π(β))^{1/p} = 1``.
 
-    ``rate(β)`` is ``ρ(Π(β))^{1/p}`` of one fixed periodic gain sequence scaled to ``β``. The
-    bisection keeps ``rate(lo) ≤ 1 + m < rate(hi)`` (``m`` = :data:`~robust_oco_cert.jsr.
-    WITNESS_MARGIN`) and stops at the resolution of floating point.
+    ``rate(β)`` is a lower bound on ``ρ(Π(β))^{1/p}`` of one fixed periodic gain sequence
+    scaled to ``β``: with a proven bound (:meth:`SwitchedLoop.proven_rate`,
+    :func:`robust_oco_cert.adversaries.proven_period_rate`) the sequence provably diverges at
+    the returned ``hi``. The bisection keeps ``rate(lo) ≤ 1 < rate(hi)`` and stops at the
+    resolution of floating point.
 
     Parameters
     ----------
     rate : callable
-        ``β ↦ ρ(Π(β))^{1/p}``, continuous.
+        ``β ↦`` a lower bound on ``ρ(Π(β))^{1/p}``.
     lo, hi : float
-        ``rate(lo) ≤ 1 + m < rate(hi)`` (not checked at ``lo``; ``rate(hi)`` is).
+        ``rate(lo) ≤ 1 < rate(hi)`` (not checked at ``lo``; ``rate(hi)`` is).
 
     Returns
     -------
     (float, float)
-        ``(lo, hi)``: the sequence diverges at ``hi`` (``rate(hi) > 1 + m``), and ``ρ = 1``
-        at some ``β`` in ``[lo, hi + rounding]``.
+        ``(lo, hi)``: ``rate(hi) > 1``, and, the true rate being continuous and above
+        ``rate``, ``ρ = 1`` at some ``β ≤ hi``.
 
     Raises
     ------
     InputError
-        If ``rate(hi) ≤ 1 + m``.
+        If ``rate(hi) ≤ 1``.
 
     Examples
     --------
@@ -400,22 +416,32 @@ def marginal_beta(rate: Callable[[float], float], lo: float, hi: float) -> tuple
     >>> round(hi, 9), hi - lo < 1e-15
     (0.5, True)
     """
-    if not rate(hi) > 1.0 + WITNESS_MARGIN:
-        raise InputError(f"rate(hi) must exceed 1 + {WITNESS_MARGIN:g} at hi = {hi!r}")
+    if not rate(hi) > 1.0:
+        raise InputError(f"rate(hi) must exceed 1 at hi = {hi!r}")
     for _ in range(200):
         if hi - lo <= 4e-16 * hi:
             break
         mid = 0.5 * (lo + hi)
-        if rate(mid) > 1.0 + WITNESS_MARGIN:
+        if rate(mid) > 1.0:
             hi = mid
         else:
             lo = mid
     return lo, hi
 
 
-def _crossing(loop: SwitchedLoop, seq: tuple[int, ...], lo: float, hi: float) -> float:
-    """Upper end of :func:`marginal_beta` for the vertex sequence ``seq`` of ``loop``."""
-    return marginal_beta(lambda b: product_rate(loop.vertices(b), seq), lo, hi)[1]
+def _crossing(loop: SwitchedLoop, seq: tuple[int, ...], lo: float, hi: float) -> float | None:
+    """Smallest ``β ≤ hi`` found where ``seq`` provably diverges (``None``: not provable).
+
+    ``hi`` comes from a floating-point rate above ``1 + WITNESS_MARGIN``; when the proof needs a
+    little more, ``hi`` is raised by up to ``1e-6`` relative.
+    """
+    def rate(b: float) -> float:
+        return loop.proven_rate(b, seq)
+
+    for bump in (0.0, 1e-12, 1e-9, 1e-6):
+        if rate(hi * (1.0 + bump)) > 1.0:
+            return marginal_beta(rate, lo, hi * (1.0 + bump))[1]
+    return None
 
 
 def _greedy_cycle(A: np.ndarray, R: np.ndarray, steps: int, rng: np.random.Generator,
@@ -484,11 +510,16 @@ def _find_witness(
             return None
         b = min(2.0 * b, beta_max)
     hi = _crossing(loop, seq, lo, b)
+    if hi is None:
+        return None
     for _ in range(20):  # improve: a better product at the crossing lowers it
         rate, s2 = _best_candidate(loop.vertices(hi * (1 - 1e-9)), weights, max_length, rng)
         if rate <= 1.0 + WITNESS_MARGIN:
             break
-        seq, hi = s2, _crossing(loop, s2, 0.0, hi * (1 - 1e-9))
+        h2 = _crossing(loop, s2, 0.0, hi * (1 - 1e-9))
+        if h2 is None or not h2 < hi:
+            break
+        seq, hi = s2, h2
     return hi, seq
 
 
@@ -664,7 +695,7 @@ def stability_boundary(
         b_up, seq, rate, hi = math.nan, None, math.nan, beta_max
     else:
         b_up, seq = found
-        rate = product_rate(loop.vertices(b_up), seq)
+        rate = loop.proven_rate(b_up, seq)
         hi = b_up
     if lift is None:
         lift = max(1, int(math.floor(math.log(16) / math.log(loop.n_vertices))))
@@ -704,7 +735,8 @@ def stability_boundary(
         demo = b_up * (1.0 + _DEMO_EXCESS)
         gains = loop.vertex_gains(demo)[list(seq)]
         growth = _simulate_witness(loop, gains, T)
-        reason += f"; witness of period {len(seq)} with rho^(1/p) = {rate:.15g} at beta_upper"
+        reason += (f"; witness of period {len(seq)} with rho^(1/p) >= {rate:.15g} (proven) at "
+                   "beta_upper")
     return StabilityBoundary(
         beta=beta, beta_upper=b_up, certified=True, reason=reason, norm="linf", loop=loop,
         certificate=cert, jsr_upper=up, witness=() if seq is None else seq, witness_rate=rate,

@@ -5,7 +5,20 @@
 all products of one length with an entrywise bound on their rounding error, for the certificates
 of :mod:`~robust_oco_cert.extremal_norms`; :func:`best_products` is the branch-and-bound
 search for a spectrum-maximising product, the lower bound of :func:`~robust_oco_cert.jsr.jsr`
-(G. Gripenberg, "Computing the joint spectral radius", Linear Algebra Appl. 234, 1996).
+(G. Gripenberg, "Computing the joint spectral radius", Linear Algebra Appl. 234, 1996);
+:func:`proven_rate` is a *proven* lower bound on ``ρ(Π)^{1/k}``, which is what makes a
+diverging witness a proof rather than a floating-point observation.
+
+**Proven rate.** The product is formed by pairwise multiplication with an entrywise bound on
+the distance to the exact product (every rounding, and any given error of the factors, is
+carried: ``|YZ − fl(ỸZ̃)| ≤ E_Y(|Z̃| + E_Z) + |Ỹ|E_Z + γ_n|Ỹ||Z̃|``). In a real eigenvector basis
+``T`` of the computed product, ``B = T⁻¹ Π T`` is enclosed entrywise (with ``X ≈ T⁻¹`` and
+``XT = I − F``, ``‖F‖_∞ < 1/2``). For a split of the basis into a leading block ``L`` and the rest
+``S`` (grouped by eigenvalue), the cone ``C = {y : ‖y_J‖ ≤ ε ‖y_L‖ for every group J ⊂ S}`` is
+mapped into itself by ``B`` with ``‖(By)_L‖ ≥ g ‖y_L‖`` whenever
+``‖B_JL‖ + ε Σ_K ‖B_JK‖ ≤ ε g`` for every ``J``, with ``g = σ_min(B_LL) − ε Σ_J ‖B_LJ‖``; then
+``‖B^k‖ ≥ c g^k`` and, by Gelfand's formula, ``ρ(Π) ≥ g``. Every quantity enters through an upper
+or lower bound, so the result holds for the exact product of the exact factors.
 """
 
 from __future__ import annotations
@@ -18,10 +31,10 @@ import numpy as np
 
 from ._validation import as_finite_array
 from .exceptions import DimensionError, InputError
-from .rounding import gamma_n
+from .rounding import UNIT_ROUNDOFF, gamma_n
 
 __all__ = ["WITNESS_MARGIN", "as_family", "best_products", "check_sequence", "primitive",
-           "product", "product_rate", "products_with_error", "RunningProduct"]
+           "product", "product_rate", "products_with_error", "proven_rate", "RunningProduct"]
 
 #: Margin by which ``ρ(Π)^{1/k}`` must exceed 1 before a product is called diverging (covers
 #: the rounding of the rescaled product and of one eigenvalue computation).
@@ -238,3 +251,148 @@ def best_products(
             best, best_seq = float(rate[i]), tuple(int(c) for c in codes[i])
     seq = primitive(best_seq)
     return product_rate(matrices, seq), seq
+
+
+# --------------------------------------------------------------------------------------------
+# proven lower bound on the rate of one product
+# --------------------------------------------------------------------------------------------
+#: Absolute term per multiplication that covers gradual underflow (entries are scaled to <= 1).
+_UNDERFLOW = 2.0**-1000
+
+
+def _enclosed_product(F: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(P, R, s)`` with ``|F_p ⋯ F_1 − 2^s P| ≤ 2^s R`` entrywise (pairwise products).
+
+    ``F[t]`` is known up to ``E[t]`` entrywise; ``max |P| = 1`` after each exact rescaling by a
+    power of two.
+    """
+    n = F.shape[1]
+    g = gamma_n(n)
+    up = 1.0 + 2.0 * gamma_n(2 * n + 4)
+    items = [(F[t], E[t], 0) for t in range(F.shape[0])]  # items[0] acts first
+    while len(items) > 1:
+        nxt = []
+        for a in range(0, len(items) - 1, 2):
+            (Z, EZ, sz), (Y, EY, sy) = items[a], items[a + 1]  # Y acts after Z
+            P = Y @ Z
+            aY, aZ = np.abs(Y), np.abs(Z)
+            R = (EY @ (aZ + EZ) + aY @ (EZ + g * aZ)) * up + n * _UNDERFLOW
+            _, e = np.frexp(max(float(np.abs(P).max()), float(R.max())))
+            nxt.append((np.ldexp(P, -int(e)), np.ldexp(R, -int(e)) + _UNDERFLOW,
+                        sy + sz + int(e)))
+        if len(items) % 2:
+            nxt.append(items[-1])
+        items = nxt
+    return items[0]
+
+
+def _real_eigenbasis(P: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]] | None:
+    """Real basis of (approximate) eigenvectors of ``P``, largest modulus first, and its groups."""
+    w, V = np.linalg.eig(P)
+    cols, groups, k = [], [], 0
+    for j in np.argsort(-np.abs(w), kind="stable"):
+        if w[j].imag < 0:
+            continue  # the pair is represented by its member with positive imaginary part
+        v = V[:, j] / np.linalg.norm(V[:, j])
+        if w[j].imag == 0:
+            cols.append(v.real)
+            groups.append(np.array([k]))
+            k += 1
+        else:  # one scale for the pair: the block of (a + ib) is then [[a, b], [-b, a]]
+            cols += [v.real, v.imag]
+            groups.append(np.array([k, k + 1]))
+            k += 2
+    if k != P.shape[0]:
+        return None
+    return np.array(cols).T, groups
+
+
+def _cone_bound(N: np.ndarray, U: np.ndarray, groups: list[np.ndarray], cut: int) -> float:
+    """Proven ``g`` with ``ρ(B) ≥ g`` for ``|B − N| ≤ U``, leading block ``groups[:cut]`` (or 0)."""
+    n = N.shape[0]
+    up = 1.0 + gamma_n(2 * n + 4)
+    L = np.concatenate(groups[:cut])
+    S = groups[cut:]
+
+    def norm_up(rows: np.ndarray, cols: np.ndarray) -> float:  # ‖B_IJ‖_2 ≤ ‖N_IJ‖_2 + ‖U_IJ‖_F
+        blk = N[np.ix_(rows, cols)]
+        s2 = float(np.linalg.norm(blk, 2)) * (1 + 10 * blk.size * UNIT_ROUNDOFF)
+        return (s2 + float(np.sqrt((U[np.ix_(rows, cols)] ** 2).sum()))) * up
+
+    sv = np.linalg.svd(N[np.ix_(L, L)], compute_uv=False)
+    a = (float(sv[-1]) - 10 * L.size * UNIT_ROUNDOFF * float(sv[0])) * (1 - 4 * UNIT_ROUNDOFF)
+    a -= float(np.sqrt((U[np.ix_(L, L)] ** 2).sum())) * up
+    if not S:
+        return max(a, 0.0)
+    c = np.array([norm_up(J, L) for J in S])
+    s_row = np.array([sum(norm_up(J, K) for K in S) for J in S])
+    h = sum(norm_up(L, J) for J in S)
+    if not a > float(s_row.max()):
+        return 0.0
+    eps0 = float((c / (a - s_row)).max())
+    best = 0.0
+    for f in (1.01, 1.5, 2.0, 4.0, 16.0):
+        eps = max(eps0 * f, 1e-300)
+        g = (a - eps * h) * (1 - 4 * UNIT_ROUNDOFF)
+        if g > 0 and np.all((c + eps * s_row) * (1 + 4 * UNIT_ROUNDOFF) <= eps * g):
+            best = max(best, g)
+    return best
+
+
+def proven_rate(factors: Any, errors: Any = None) -> float:
+    """Proven lower bound on ``ρ(F_p ⋯ F_1)^{1/p}`` (module docstring); ``0.0`` if none.
+
+    Parameters
+    ----------
+    factors : array_like, shape (p, n, n)
+        The factors in the order they act (``factors[0]`` first).
+    errors : array_like, shape (p, n, n), optional
+        Entrywise bounds on the distance of each stored factor to the exact one (default: the
+        stored factors are exact).
+
+    Returns
+    -------
+    float
+        ``r`` with ``ρ(Π)^{1/p} ≥ r`` for the exact product; ``0.0`` when no bound can be
+        proven (e.g. two leading eigenvalues too close to separate, or an ill-conditioned
+        eigenvector basis).
+
+    Examples
+    --------
+    >>> A = [[[1.0, 1.0], [0.0, 1.0]], [[1.0, 0.0], [1.0, 1.0]]]
+    >>> r = proven_rate([A[0], A[1]])
+    >>> r <= product_rate(A, [0, 1]) and r > 1.618033988
+    True
+    """
+    F = as_family(factors)
+    E = np.zeros_like(F) if errors is None else as_finite_array(errors, "errors")
+    if E.shape != F.shape or np.any(E < 0):
+        raise DimensionError(f"errors must be non-negative with the shape {F.shape} of factors; "
+                             f"found shape {E.shape}")
+    p, n, _ = F.shape
+    P, R, s = _enclosed_product(F, np.array(E, dtype=float))
+    got = _real_eigenbasis(P)
+    if got is None:
+        return 0.0
+    T, groups = got
+    try:
+        X = np.linalg.inv(T)
+    except np.linalg.LinAlgError:
+        return 0.0
+    g = gamma_n(n)
+    up = 1.0 + 2.0 * gamma_n(2 * n + 4)
+    aX, aT = np.abs(X), np.abs(T)
+    f_inf = float(np.abs(np.eye(n) - X @ T).sum(axis=1).max()
+                  + g * (aX @ aT).sum(axis=1).max()) * up
+    if not f_inf < 0.5:
+        return 0.0
+    XP = X @ P
+    N = XP @ T
+    R1 = (aX @ (R + g * np.abs(P)) @ aT + g * np.abs(XP) @ aT) * up + n * _UNDERFLOW
+    c = f_inf / (1.0 - f_inf) * float((np.abs(N) + R1).sum(axis=1).max()) * up
+    U = R1 + c
+    bound = max(_cone_bound(N, U, groups, k) for k in range(1, len(groups) + 1))
+    if not bound > 0:
+        return 0.0
+    rate = math.exp((s * math.log(2.0) + math.log(bound)) / p)
+    return rate * (1.0 - 8 * UNIT_ROUNDOFF * (1 + abs(s)))

@@ -9,13 +9,17 @@ controller can produce — an ``H``-tap FIR with time-varying coefficients,
 looks for one that diverges. Above the certified β it searches for the smallest β at which one
 does, and reports the witness.
 
-Verdicts are exact: a run *diverges* when the periodic admissible sequence taken from it (one
-period of its pattern, or its gains over the second half of the horizon, repeated) has a
-one-period product with spectral radius ``ρ(Π) > 1``; the simulated growth rate is reported as
-observed only. The smallest diverging β of the search is where the witness's periodic product
-becomes marginal, ``ρ(Π(β)) = 1``, bracketed by bisection
-(:func:`robust_oco_cert.boundary.marginal_beta`). Finding no divergence proves nothing;
-:func:`robust_oco_cert.boundary.stability_boundary` certifies stability for a known ``Δ``.
+Verdicts rest on spectral radii, not on a growth threshold: a run *diverges* when the periodic
+admissible sequence taken from it (one period of its pattern, or its gains over the second half
+of the horizon, repeated) has a one-period product with ``ρ(Π) > 1``, by the floating-point
+spectral radius with the margin :data:`~robust_oco_cert.matrix_products.WITNESS_MARGIN` (a
+found divergence); the simulated growth rate is reported as observed only. The smallest
+diverging β of the search is where the witness's periodic product becomes marginal,
+``ρ(Π(β)) = 1``, bracketed by bisection (:func:`robust_oco_cert.boundary.marginal_beta`) on a
+*proven* lower bound of the rate (:func:`robust_oco_cert.matrix_products.proven_rate`): the
+divergence at its upper end is proven (``BoundarySearch.proven``). The floating-point rate is
+used, and the result says so, only when no bound can be proven. Finding no divergence proves
+nothing; :func:`robust_oco_cert.boundary.stability_boundary` certifies stability for a known ``Δ``.
 
 The adversarial families and the augmented loop are in :mod:`robust_oco_cert.adversaries`,
 the result types in :mod:`robust_oco_cert.validation_results`; the references (Khammash &
@@ -41,12 +45,14 @@ from .adversaries import (
     diverging,
     make_families,
     period_rate,
+    proven_period_rate,
     run_families,
     run_periods,
 )
 from .boundary import marginal_beta
 from .exceptions import InputError
 from .lft import Estimator, Interconnection, build_lft, closed_loop_with_delta
+from .matrix_products import WITNESS_MARGIN
 from .oco import MAX_H
 from .validation_results import AdversarialRuns, BoundarySearch, CertificateValidation, Witness
 
@@ -129,20 +135,28 @@ class _Evaluator:
             log_norm=read_only(logn),
         )
 
-    def marginal(self, witness: Witness) -> tuple[float, float]:
+    def marginal(self, witness: Witness) -> tuple[float, float, bool]:
         """Bracket the ``β`` at which the witness's period, rescaled, has ``ρ(Π) = 1``.
 
         Every family's gains are ``β`` times a sequence of unit norm, so the witness's period
         scaled to ``b`` is admissible at ``b``; at ``b = 0`` the product is a power of the
-        stable baseline loop.
+        stable baseline loop. Returns ``(lo, hi, proven)``: ``proven`` when the divergence at
+        ``hi`` is proven (:func:`~robust_oco_cert.adversaries.proven_period_rate`), else the
+        floating-point rate with the margin :data:`~robust_oco_cert.matrix_products.
+        WITNESS_MARGIN` was used (a long or ill-conditioned period).
         """
         loop = self.loops[[lp.name for lp in self.loops].index(witness.plant)]
         unit = witness.period_gains / witness.beta
 
-        def rate(b: float) -> float:
-            return math.exp(period_rate(loop, b * unit))
+        def proven(b: float) -> float:
+            return proven_period_rate(loop, b * unit)
 
-        return marginal_beta(rate, 0.0, witness.beta)
+        def found(b: float) -> float:  # floating-point rate, with the margin
+            return math.exp(period_rate(loop, b * unit)) / (1.0 + WITNESS_MARGIN)
+
+        if proven(witness.beta) > 1.0:
+            return (*marginal_beta(proven, 0.0, witness.beta), True)
+        return (*marginal_beta(found, 0.0, witness.beta), False)
 
 
 def _search(
@@ -189,10 +203,10 @@ def _search(
         else:
             lo = mid
     witness = ev.witness(cache[hi])
-    m_lo, m_hi = ev.marginal(witness)
+    m_lo, m_hi, proven = ev.marginal(witness)
     lower = max([b for b, c in cache.items() if not c.any_diverged and b < m_hi], default=0.0)
     return BoundarySearch(lower=lower, upper=m_hi, marginal=m_lo, witness=witness,
-                          evaluations=tuple(evals), beta_max=beta_max)
+                          evaluations=tuple(evals), beta_max=beta_max, proven=proven)
 
 
 def _check_int(value: Any, name: str, minimum: int, maximum: int | None = None) -> int:

@@ -40,8 +40,10 @@ class AdversarialRuns:
     period : ndarray of int
         That period ``p``.
     diverged : ndarray of bool
-        ``exact_rate > log(1 + WITNESS_MARGIN)``: repeating the period provably diverges
-        (:data:`robust_oco_cert.matrix_products.WITNESS_MARGIN` covers the rounding).
+        ``exact_rate > log(1 + WITNESS_MARGIN)``: repeating the period diverges by the
+        floating-point spectral radius with the margin
+        :data:`robust_oco_cert.matrix_products.WITNESS_MARGIN` (found; the boundary search
+        proves the divergence of its witness, :attr:`BoundarySearch.proven`).
     T : int
         Simulated horizon.
 
@@ -154,9 +156,10 @@ class Witness:
         Period ``p`` of the periodic sequence of the verdict: the last ``p`` gains of the run
         (one period of the pattern of a periodic run, else the second half of the run).
     exact_rate : float
-        ``log ρ(Π)/p`` with ``Π`` the product of ``Φ(M_t)`` over that period: ``> 0`` proves
-        that repeating the period diverges (rounding covered by
-        :data:`robust_oco_cert.matrix_products.WITNESS_MARGIN`), whatever the simulated horizon.
+        ``log ρ(Π)/p`` with ``Π`` the product of ``Φ(M_t)`` over that period, in floating
+        point: above ``log(1 + WITNESS_MARGIN)`` (:data:`robust_oco_cert.matrix_products.
+        WITNESS_MARGIN`) repeating the period is found to diverge, whatever the simulated
+        horizon (the proof is :attr:`BoundarySearch.proven`).
     gains : ndarray, shape (T, nu, nx*H)
         The sequence ``M_t`` that was simulated (read-only).
     log_norm : ndarray, shape (T,)
@@ -235,6 +238,10 @@ class BoundarySearch:
         ``(β, largest exact rate, family: label of the worst run)`` for every β tested.
     beta_max : float
         Largest β the search was allowed to test.
+    proven : bool
+        Whether the divergence at ``upper`` is proven
+        (:func:`robust_oco_cert.matrix_products.proven_rate`); ``False``: found with the
+        floating-point rate (a long or ill-conditioned period).
 
     Examples
     --------
@@ -255,6 +262,7 @@ class BoundarySearch:
     witness: Witness | None
     evaluations: tuple[tuple[float, float, str], ...]
     beta_max: float
+    proven: bool = False
 
     @property
     def upper_gains(self) -> np.ndarray | None:
@@ -266,7 +274,8 @@ class BoundarySearch:
     def __repr__(self) -> str:
         up = "none found" if self.upper is None else f"{self.upper:.9g}"
         return (
-            f"BoundarySearch(lower={self.lower:.6g}, upper={up}, "
+            f"BoundarySearch(lower={self.lower:.6g}, upper={up} "
+            f"({'proven' if self.proven else 'found'}), "
             f"evaluations={len(self.evaluations)}, witness={self.witness!r})"
         )
 
@@ -274,7 +283,7 @@ class BoundarySearch:
         """JSON-ready summary."""
         return {
             "lower": self.lower, "upper": self.upper, "marginal": self.marginal,
-            "beta_max": self.beta_max,
+            "beta_max": self.beta_max, "proven": self.proven,
             "witness": None if self.witness is None else self.witness.to_dict(),
             "evaluations": [list(e) for e in self.evaluations],
         }
