@@ -21,7 +21,7 @@ from .exceptions import (
     UnstableSystemError,
 )
 from .hinf import hinf_norm
-from .jsr import jsr
+from .joint_spectral_radius import jsr
 from .learners import DisturbanceController, FIRController, LMSController, RLSController
 from .lft import Estimator, Interconnection, build_lft
 from .norms import linf_induced_norm

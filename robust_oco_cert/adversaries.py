@@ -56,9 +56,10 @@ reported per run:
   constants, ``"periodic"``), and for every other run (random, switching, feedback) its gains
   over the second half of the horizon, ``p = T − ⌊T/2⌋``, repeated periodically.
 
-A run **diverges** if its exact rate exceeds ``log(1 + m)`` with the rounding margin ``m`` =
-:data:`robust_oco_cert.matrix_products.WITNESS_MARGIN`: repeating its period makes the loop
-grow exponentially (``ρ(Π) > 1``), whatever the horizon simulated. A run that does not diverge is
+A run **diverges** if its exact rate, computed in floating point, exceeds ``log(1 + m)`` with
+the margin ``m`` = :data:`robust_oco_cert.matrix_products.WITNESS_MARGIN`: repeating its period
+is found to make the loop grow exponentially (``ρ(Π) > 1``), whatever the horizon simulated;
+:func:`proven_period_rate` turns such a finding into a proof. A run that does not diverge is
 *not* a proof of stability — only of having found nothing; a proof is
 :func:`robust_oco_cert.boundary.stability_boundary`.
 

@@ -18,8 +18,8 @@ polytope grows and contains ``M = 0``), so the boundary is found by bisection.
 
 :func:`stability_boundary` returns the bracket ``[β, β_upper]``:
 
-* ``β`` is **certified**: a verified extremal norm (:mod:`robust_oco_cert.jsr`) in which every
-  vertex matrix contracts;
+* ``β`` is **certified**: a verified extremal norm
+  (:mod:`robust_oco_cert.joint_spectral_radius`) in which every vertex matrix contracts;
 * ``β_upper`` has a **witness**: a periodic vertex sequence whose one-period product has spectral
   radius ``> 1`` at ``β_upper``, proven for the exact product of the exact vertex matrices
   (:func:`robust_oco_cert.matrix_products.proven_rate`); repeated, it makes the true loop grow
@@ -278,7 +278,7 @@ class StabilityBoundary:
     loop : SwitchedLoop
         The loop.
     certificate : PolytopeNorm or QuadraticNorm
-        Extremal-norm certificate at ``beta`` (:mod:`robust_oco_cert.jsr`).
+        Extremal-norm certificate at ``beta`` (:mod:`robust_oco_cert.joint_spectral_radius`).
     jsr_upper : float
         Its verified bound on the JSR of the vertex set at ``beta`` (``< 1``).
     witness : tuple of int

@@ -7,7 +7,7 @@
   that the candidate is spectrum-maximising.
 
 Both bounds are recomputed from the stored floating-point data with explicit rounding margins
-(module docstring of :mod:`~robust_oco_cert.jsr`).
+(module docstring of :mod:`~robust_oco_cert.joint_spectral_radius`).
 """
 
 from __future__ import annotations

@@ -4,7 +4,8 @@
 ``ρ(Π)^{1/k}`` (without overflow, :class:`RunningProduct`); :func:`products_with_error` forms
 all products of one length with an entrywise bound on their rounding error, for the certificates
 of :mod:`~robust_oco_cert.extremal_norms`; :func:`best_products` is the branch-and-bound
-search for a spectrum-maximising product, the lower bound of :func:`~robust_oco_cert.jsr.jsr`
+search for a spectrum-maximising product, the lower bound of
+:func:`~robust_oco_cert.joint_spectral_radius.jsr`
 (G. Gripenberg, "Computing the joint spectral radius", Linear Algebra Appl. 234, 1996);
 :func:`proven_rate` is a *proven* lower bound on ``ρ(Π)^{1/k}``, which is what makes a
 diverging witness a proof rather than a floating-point observation.

@@ -1,4 +1,4 @@
-"""Tests of robust_oco_cert.jsr: reference values, invariances, certificate checks."""
+"""Tests of robust_oco_cert.joint_spectral_radius: reference values, invariances, certificates."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from robust_oco_cert.exceptions import DimensionError, InputError
-from robust_oco_cert.jsr import (
+from robust_oco_cert.joint_spectral_radius import (
     JSRBracket,
     QuadraticNorm,
     jsr,
