@@ -45,7 +45,7 @@ import numpy as np
 from ._validation import check_count, check_positive, read_only
 from .adversaries import affine_error, window_realization
 from .exceptions import InputError, NumericalError
-from .extremal_norms import PolytopeNorm, QuadraticNorm, polytope_norm, quadratic_norm
+from .extremal_norms import HULL_MAX_DIM, PolytopeNorm, QuadraticNorm, hull_polytope, quadratic_norm
 from .lft import DeltaLoop, Estimator, build_lft, closed_loop_with_delta
 from .matrix_products import WITNESS_MARGIN, best_products, product_rate, proven_rate
 from .oco import MAX_H
@@ -69,6 +69,8 @@ _QUAD_MARGIN = 1e-7
 _BISECTION_RTOL = 1e-4
 #: Bisection steps of the certified end at most.
 _MAX_BISECTIONS = 40
+#: Candidates the invariant-polytope search tries (each failure gives a better one).
+_MAX_CANDIDATES = 20
 #: The stored witness simulation runs at ``beta_upper (1 + this)``, where growth is visible.
 _DEMO_EXCESS = 0.05
 #: Products kept per level by the witness search's branch and bound (divided by the number
@@ -300,8 +302,8 @@ class StabilityBoundary:
     >>> from robust_oco_cert import lai_seiler
     >>> ex = lai_seiler("output")
     >>> b = stability_boundary((ex.A, ex.B), ex.K, ex.Delta, lift=1, n_constant=0)
-    >>> round(b.beta_upper, 5), b.witness_period, b.beta < b.beta_upper
-    (1.84571, 6, True)
+    >>> round(b.beta_upper, 7), b.witness_period, b.width < 1e-5
+    (1.8235532, 61, True)
     >>> b.verify()
     True
     """
@@ -432,15 +434,17 @@ def marginal_beta(rate: Callable[[float], float], lo: float, hi: float) -> tuple
 def _crossing(loop: SwitchedLoop, seq: tuple[int, ...], lo: float, hi: float) -> float | None:
     """Smallest ``β ≤ hi`` found where ``seq`` provably diverges (``None``: not provable).
 
-    ``hi`` comes from a floating-point rate above ``1 + WITNESS_MARGIN``; when the proof needs a
-    little more, ``hi`` is raised by up to ``1e-6`` relative.
+    The crossing ``ρ(Π(β))^{1/p} = 1`` is bisected on the floating-point rate (``hi`` must
+    have one above ``1 + WITNESS_MARGIN``); the end returned is the crossing raised by the
+    smallest power of ten (from ``1e-15`` to ``1e-6``, relative) at which
+    :meth:`SwitchedLoop.proven_rate` proves the divergence.
     """
-    def rate(b: float) -> float:
-        return loop.proven_rate(b, seq)
-
-    for bump in (0.0, 1e-12, 1e-9, 1e-6):
-        if rate(hi * (1.0 + bump)) > 1.0:
-            return marginal_beta(rate, lo, hi * (1.0 + bump))[1]
+    if not product_rate(loop.vertices(hi), seq) > 1.0 + WITNESS_MARGIN:
+        return None
+    end = marginal_beta(lambda b: product_rate(loop.vertices(b), seq), lo, hi)[1]
+    for bump in (0.0, *(10.0**-k for k in range(15, 5, -1))):
+        if loop.proven_rate(end * (1.0 + bump), seq) > 1.0:
+            return end * (1.0 + bump)
     return None
 
 
@@ -523,16 +527,9 @@ def _find_witness(
     return hi, seq
 
 
-def _certify(loop: SwitchedLoop, beta: float, seq: tuple[int, ...] | None, lift: int,
-             max_vertices: int) -> tuple[PolytopeNorm | QuadraticNorm, float] | None:
-    """Return a verified norm in which every vertex matrix at ``beta`` contracts, and its bound."""
+def _certify(loop: SwitchedLoop, beta: float, lift: int) -> tuple[QuadraticNorm, float] | None:
+    """Return a verified quadratic norm in which every vertex matrix at ``beta`` contracts."""
     A = loop.vertices(beta)
-    if seq is not None and max_vertices > 0:
-        poly = polytope_norm(A, seq, max_vertices=max_vertices)
-        if poly is not None:
-            up = poly.bound(A)
-            if up < 1.0:
-                return poly, up
     for k in dict.fromkeys((1, lift)):
         q = quadratic_norm(A, 1.0 - _QUAD_MARGIN, length=k)
         if q is not None:
@@ -540,6 +537,31 @@ def _certify(loop: SwitchedLoop, beta: float, seq: tuple[int, ...] | None, lift:
             if up < 1.0:
                 return q, up
     return None
+
+
+def _polytope_search(
+    loop: SwitchedLoop, hi: float, seq: tuple[int, ...], want: float, max_vertices: int
+) -> tuple[float, tuple[int, ...], tuple[PolytopeNorm, float] | None]:
+    """Invariant polytopes at ``hi / (1 + want)``, each failure giving a better witness.
+
+    Returns the (possibly lowered) witness end and sequence and, if a polytope closed and
+    verifies, the certificate at ``hi / (1 + want)`` with its bound.
+    """
+    for _ in range(_MAX_CANDIDATES):
+        A = loop.vertices(hi / (1.0 + want))
+        # images may stick out by a quarter of the candidate's distance to rate 1
+        slack = max(1e-10, 0.25 * (1.0 - product_rate(A, seq)))
+        cert, better = hull_polytope(A, seq, max_vertices=max_vertices, slack=slack)
+        if cert is not None:
+            up = cert.bound(A)
+            return hi, seq, ((cert, up) if up < 1.0 else None)
+        if better is None:
+            break
+        h2 = _crossing(loop, better, 0.0, hi)
+        if h2 is None or not h2 < hi:
+            break
+        hi, seq = h2, better
+    return hi, seq, None
 
 
 def _constant_search(loop: SwitchedLoop, beta_hint: float, n_dir: int,
@@ -564,6 +586,8 @@ def _constant_search(loop: SwitchedLoop, beta_hint: float, n_dir: int,
         return hi
 
     dirs = list(loop.vertex_gains(1.0)) if loop.n_vertices <= 256 else []
+    if nu * nw == 1:  # a scalar gain: the two vertices are all the directions there are
+        n_dir = 0
     for _ in range(n_dir):
         V = rng.standard_normal((nu, nw))
         dirs.append(V / np.abs(V).sum(axis=1).max())
@@ -572,7 +596,7 @@ def _constant_search(loop: SwitchedLoop, beta_hint: float, n_dir: int,
         t = first_unstable(V)
         if t < best_t:
             best_t, best_V = t, V
-    if math.isfinite(best_t):  # local refinement of the best direction
+    if math.isfinite(best_t) and nu * nw > 1:  # local refinement of the best direction
         step = 0.3
         for _ in range(300):
             V = best_V + step * rng.standard_normal((nu, nw))
@@ -619,7 +643,7 @@ def stability_boundary(
     lift: int | None = None,
     beta_max: float = 1e6,
     max_length: int = 14,
-    max_vertices: int = 60,
+    max_vertices: int = 20000,
     n_constant: int = 200,
     T: int = 2000,
     seed: int = 0,
@@ -700,12 +724,17 @@ def stability_boundary(
     if lift is None:
         lift = max(1, int(math.floor(math.log(16) / math.log(loop.n_vertices))))
     lift = check_count(lift, "lift", minimum=1, maximum=8)
-    poly_budget = max_vertices if loop.n_vertices <= 8 else 0
-    got = _certify(loop, hi / (1.0 + want), seq, lift, poly_budget)
+    got: tuple[PolytopeNorm | QuadraticNorm, float] | None = None
+    if seq is not None and loop.nz <= HULL_MAX_DIM:
+        b_up, seq, got = _polytope_search(loop, b_up, seq, want, max_vertices)
+        hi = b_up
+        rate = loop.proven_rate(b_up, seq)
+    if got is None:
+        got = _certify(loop, hi / (1.0 + want), lift)
     if got is not None:
         beta, (cert, up) = hi / (1.0 + want), got
     else:  # bisection between beta = 0 (the stable baseline loop) and the witness
-        base = _certify(loop, 0.0, None, 1, 0)
+        base = _certify(loop, 0.0, 1)
         if base is None:
             raise NumericalError("no norm certifies beta = 0 (the baseline loop is too close "
                                  "to instability)")
@@ -714,7 +743,7 @@ def stability_boundary(
             if hi <= (1.0 + max(want, _BISECTION_RTOL)) * lo:
                 break
             mid = 0.5 * (lo + hi) if lo > 0 else hi / 2
-            got = _certify(loop, mid, None, lift, 0)
+            got = _certify(loop, mid, lift)
             if got is None:
                 hi = mid
             else:

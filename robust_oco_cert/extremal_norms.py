@@ -4,7 +4,11 @@
   ``k`` (a semidefinite program solved by cvxpy/Clarabel, bisection on ``γ``): ``JSR ≤ γ^{1/k}``.
 * :class:`PolytopeNorm` — the invariant polytope of Guglielmi and Protasov (Found. Comput. Math.
   13, 2013) grown from the leading eigenvector of a candidate product; when it closes it proves
-  that the candidate is spectrum-maximising.
+  that the candidate is spectrum-maximising. Up to dimension 6 the polytope is kept as a convex
+  hull (Qhull): a level of the growth is one hull, and the coefficients of the certificate are
+  barycentric coordinates in a facet. When it keeps growing, the words of its largest vertices
+  contain products of a larger rate (the algorithm's own test of the candidate):
+  :func:`hull_polytope` returns the best such product, and the search restarts from it.
 
 Both bounds are recomputed from the stored floating-point data with explicit rounding margins
 (module docstring of :mod:`~robust_oco_cert.joint_spectral_radius`).
@@ -33,10 +37,14 @@ from .matrix_products import (
 from .rounding import UNIT_ROUNDOFF, gamma_n
 
 __all__ = ["QuadraticNorm", "PolytopeNorm", "polytope_norm", "quadratic_norm",
-           "invariant_polytope", "quadratic_certificate"]
+           "invariant_polytope", "hull_polytope", "quadratic_certificate"]
 
 #: Relative slack with which an image counts as inside the polytope (enters the bound).
 _INSIDE_TOL = 1e-10
+#: Largest dimension for which the polytope is grown as a convex hull (Qhull) instead of by LPs.
+HULL_MAX_DIM = 6
+#: Relative excess of a product's rate over the candidate's that makes it a better candidate.
+_BETTER = 1e-9
 #: Relative width of the bisection on ``γ`` of the quadratic norm.
 _GAMMA_RTOL = 1e-6
 
@@ -227,6 +235,8 @@ def invariant_polytope(
 ) -> PolytopeNorm | None:
     """Guglielmi–Protasov algorithm with the candidate ``seq``; ``None`` if it does not close."""
     m, n, _ = A.shape
+    if n <= HULL_MAX_DIM:
+        return hull_polytope(A, seq, max_vertices=max_vertices)[0]
     lam = product_rate(A, seq)
     if not lam > 0:
         return None
@@ -279,6 +289,185 @@ def invariant_polytope(
         coeffs.append(sp.csc_matrix(C))
     return PolytopeNorm(V=read_only(V, dtype=None), coefficients=tuple(coeffs), basis=basis,
                         candidate=seq)
+
+
+def _leading_orbit(An: np.ndarray, seq: tuple[int, ...]) -> tuple[np.ndarray, list] | None:
+    """Return the leading eigenvector of the normalised candidate and its orbit over a period."""
+    w, vec = np.linalg.eig(product(An, seq))
+    lead = int(np.argmax(np.abs(w)))
+    if abs(w[lead].imag) > 1e-9 * abs(w[lead]):
+        return None  # complex leading eigenvalue: a real polytope cannot be invariant
+    v = np.real(vec[:, lead])
+    v = v / np.linalg.norm(v)
+    verts, words = [v], [()]
+    for s in seq[:-1]:
+        v = An[s] @ v
+        verts.append(v)
+        words.append(words[-1] + (s,))
+    return np.array(verts), words
+
+
+def _best_suffix(An: np.ndarray, word: tuple[int, ...]) -> tuple[float, tuple[int, ...]]:
+    """Largest ``log ρ/k`` over the suffixes of ``word`` (each repeated periodically)."""
+    if not word:
+        return -math.inf, ()
+    n = An.shape[1]
+    S, log_s = np.eye(n), 0.0
+    mats, logs = np.empty((len(word), n, n)), np.empty(len(word))
+    for k, a in enumerate(reversed(word)):
+        S = S @ An[a]
+        top = float(np.abs(S).max())
+        if top == 0.0:
+            mats[k:], logs[k:] = 0.0, 0.0
+            break
+        S, log_s = S / top, log_s + math.log(top)
+        mats[k], logs[k] = S, log_s
+    with np.errstate(divide="ignore"):
+        rate = (np.log(np.abs(np.linalg.eigvals(mats)).max(axis=1)) + logs) / np.arange(
+            1, len(word) + 1)
+    k = int(np.argmax(rate))
+    return float(rate[k]), tuple(word[len(word) - 1 - k:])
+
+
+def _hull(V: np.ndarray) -> Any:
+    from scipy.spatial import ConvexHull  # lazy: keeps the package import light
+
+    return ConvexHull(np.vstack([V, -V]))
+
+
+def _hull_certificate(A: np.ndarray, lam: float, V: np.ndarray, seq: tuple[int, ...]
+                      ) -> PolytopeNorm:
+    """Coefficients of every image ``A_i v_j / lam`` in barycentric coordinates of a facet.
+
+    Qhull triangulates non-simplicial facets, so several simplices share the hyperplane the ray
+    through an image leaves by; the one whose barycentric coordinates are non-negative is used
+    (an LP when none is found).
+    """
+    import scipy.sparse as sp
+    from scipy.linalg import qr  # lazy: keeps the package import light
+
+    m, n, _ = A.shape
+    N = V.shape[0]
+    hull = _hull(V)
+    pts = np.vstack([V, -V])
+    F = hull.equations[:, :-1] / -hull.equations[:, -1:]
+    X = np.einsum("aij,bj->bai", A / lam, V)  # (N, m, n)
+    vals = X @ F.T  # (N, m, facets)
+    top = vals.max(axis=2)
+    coeffs = []
+    for i in range(m):
+        C = sp.lil_matrix((N, N))
+        for j in range(N):
+            x, done = X[j, i], False
+            for k in np.flatnonzero(vals[j, i] >= top[j, i] - 1e-9 * abs(top[j, i])):
+                idx = hull.simplices[k]
+                try:
+                    c = np.linalg.solve(pts[idx].T, x)
+                except np.linalg.LinAlgError:
+                    continue
+                if c.min() >= -1e-9 * abs(top[j, i]):
+                    for q, pt in enumerate(idx):
+                        C[pt % N, j] += (1.0 if pt < N else -1.0) * c[q] * lam
+                    done = True
+                    break
+            if not done:
+                got = _absconv_coeffs(V.T, x)
+                if got is not None:
+                    C[:, j] = (lam * got[1])[:, None]
+        coeffs.append(C.tocsc())
+    _, _, piv = qr(V.T, pivoting=True, mode="economic")
+    return PolytopeNorm(V=read_only(V.T.copy(), dtype=None), coefficients=tuple(coeffs),
+                        basis=tuple(int(p) for p in sorted(piv[:n])), candidate=seq)
+
+
+def hull_polytope(
+    A: np.ndarray, seq: tuple[int, ...], *, max_levels: int = 400, check_every: int = 10,
+    max_vertices: int = 20000, slack: float = _INSIDE_TOL,
+) -> tuple[PolytopeNorm | None, tuple[int, ...] | None]:
+    """Grow the invariant polytope of the candidate ``seq`` as a convex hull (``n ≤ 6``).
+
+    Level ``k`` adds the images ``A_i v / ρ(Π)^{1/p}`` of the vertices added at level ``k − 1``
+    that fall outside the hull (only the hull's vertices have images). Every ``check_every`` levels
+    the suffixes of the words of the 20 largest vertices are tested as periodic products. An
+    image counts as inside when it is outside by at most ``slack`` (relative); the
+    certificate's bound then exceeds ``ρ(Π)^{1/p}`` by about that much.
+
+    Returns
+    -------
+    (PolytopeNorm or None, tuple or None)
+        The certificate if the polytope closed (check it with :meth:`PolytopeNorm.bound`);
+        else a product found with a rate above the candidate's by more than ``1e-9``
+        (relative), if one was found; ``(None, None)`` when neither happened within the
+        budget, or the candidate's leading eigenvalue is complex.
+    """
+    from scipy.spatial import ConvexHull, QhullError  # lazy: keeps the package import light
+
+    lam = product_rate(A, seq)
+    if not lam > 0:
+        return None, None
+    An = A / lam
+    got = _leading_orbit(An, seq)
+    if got is None:
+        return None, None
+    V, words = got
+    n = A.shape[1]
+    for _ in range(n):  # images without pruning until the vertices span R^n
+        if np.linalg.matrix_rank(V) == n:
+            break
+        X = np.einsum("aij,bj->bai", An, V).reshape(-1, n)
+        words = words + [w + (i,) for w in words for i in range(A.shape[0])]
+        V = np.vstack([V, X])
+    try:  # Qhull's incremental mode: a level costs what its new points cost
+        hull = ConvexHull(np.vstack([V, -V]), incremental=True, qhull_options="Qt Q12")
+    except QhullError:  # the orbit spans a subspace only
+        return None, None
+    words = words + words  # one entry per point of the hull, ``x`` and ``−x`` alike
+    plus = np.r_[np.ones(len(V), bool), np.zeros(len(V), bool)]
+    try:
+        for level in range(1, max_levels + 1):
+            on_hull = np.zeros(len(plus), bool)
+            on_hull[hull.vertices] = True
+            if level == 1:
+                frontier = np.flatnonzero(on_hull & plus)
+            F = hull.equations[:, :-1] / -hull.equations[:, -1:]
+            X = np.einsum("aij,bj->bai", An, hull.points[frontier])
+            a, i = np.nonzero((X @ F.T).max(axis=2) > 1.0 + slack)
+            if a.size == 0:
+                return _hull_certificate(A, lam, hull.points[on_hull & plus], seq), None
+            n0, k = len(plus), a.size
+            if int((on_hull & plus).sum()) + k > max_vertices:
+                return None, None
+            new_words = [words[frontier[q]] + (int(j),) for q, j in zip(a, i, strict=True)]
+            try:
+                hull.add_points(np.vstack([X[a, i], -X[a, i]]))
+            except QhullError:  # precision trouble of the incremental hull: rebuild it
+                keep = np.flatnonzero(on_hull)
+                old_points = hull.points[keep]
+                hull.close()
+                words = [words[q] for q in keep]
+                plus = plus[keep]
+                n0 = len(keep)
+                hull = ConvexHull(np.vstack([old_points, X[a, i], -X[a, i]]),
+                                  incremental=True, qhull_options="Qt Q12")
+            words += new_words + new_words
+            plus = np.r_[plus, np.ones(k, bool), np.zeros(k, bool)]
+            on_hull = np.zeros(len(plus), bool)
+            on_hull[hull.vertices] = True
+            frontier = n0 + np.flatnonzero(on_hull[n0:n0 + k])
+            if level % check_every == 0:
+                cand = np.flatnonzero(on_hull & plus)
+                best, better = math.log1p(_BETTER), None
+                for q in cand[np.argsort(-np.linalg.norm(hull.points[cand], axis=1))[:20]]:
+                    r, w = _best_suffix(An, words[q])
+                    if r > best:
+                        best, better = r, primitive(w)
+                if better is not None:
+                    return None, better
+    except QhullError:
+        return None, None
+    finally:
+        hull.close()
+    return None, None
 
 
 # --------------------------------------------------------------------------------------------

@@ -18,10 +18,13 @@ For ``Σ = {A_1, …, A_m}`` the joint spectral radius is
     from the leading eigenvector of a candidate spectrum-maximising product ``Π`` of length
     ``k``, the polytope ``absconv{±v_j}`` is grown by the images ``A_i v_j / ρ(Π)^{1/k}`` until
     it is invariant. When it terminates it *proves* ``JSR = ρ(Π)^{1/k}`` (the bracket is exact
-    up to the rounding margin of the check). Each image is written as ``A_i v_j = V c_ij + r_ij``
-    with the coefficients ``c_ij`` of a linear program; the check recomputes ``r_ij`` and bounds
-    it with explicit rounding margins, so ``‖A_i‖_P ≤ max_j (‖c_ij‖_1 + ‖r_ij‖_P)`` holds for the
-    stored floating-point data.
+    up to the rounding margin of the check). When it keeps growing, the words of its largest
+    vertices contain a product of a larger rate, which becomes the candidate (in dimension
+    ``n ≤ 6``, where the polytope is a convex hull). Each image is written as
+    ``A_i v_j = V c_ij + r_ij`` with coefficients ``c_ij`` (barycentric coordinates in a facet,
+    or a linear program); the check recomputes ``r_ij`` and bounds it with explicit rounding
+    margins, so ``‖A_i‖_P ≤ max_j (‖c_ij‖_1 + ‖r_ij‖_P)`` holds for the stored floating-point
+    data.
   - :class:`QuadraticNorm` — a matrix ``P ≻ 0`` with ``Π' P Π ⪯ γ² P`` for every product ``Π``
     of length ``k`` (a semidefinite program solved by cvxpy/Clarabel, bisection on ``γ``), so
     ``JSR ≤ γ^{1/k}``. The check recomputes the products and ``γ² P − Π' P Π`` and bounds their
@@ -52,8 +55,10 @@ import numpy as np
 from ._validation import check_count, check_options, read_only
 from .exceptions import InputError, SolverError
 from .extremal_norms import (
+    HULL_MAX_DIM,
     PolytopeNorm,
     QuadraticNorm,
+    hull_polytope,
     invariant_polytope,
     polytope_norm,
     quadratic_certificate,
@@ -89,6 +94,8 @@ __all__ = [
 METHODS: tuple[str, ...] = ("auto", "polytope", "quadratic")
 #: Largest number of products of one length the quadratic norm is built on.
 _MAX_LIFTED = 64
+#: Candidates the invariant-polytope algorithm tries (each failure gives a better one).
+_MAX_CANDIDATES = 20
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,6 +176,23 @@ class JSRBracket:
 # --------------------------------------------------------------------------------------------
 # entry point
 # --------------------------------------------------------------------------------------------
+def _polytope_candidates(
+    A: np.ndarray, seq: tuple[int, ...], lower: float, max_vertices: int
+) -> tuple[PolytopeNorm | None, tuple[int, ...], float]:
+    """Invariant polytopes from ``seq``; a better product found on the way replaces it."""
+    if A.shape[1] > HULL_MAX_DIM:
+        return invariant_polytope(A, seq, max_vertices), seq, lower
+    for _ in range(_MAX_CANDIDATES):
+        poly, better = hull_polytope(A, seq, max_vertices=max_vertices)
+        if better is None:
+            return poly, seq, lower
+        rate = product_rate(A, better)
+        if not rate > lower:
+            break
+        seq, lower = better, rate
+    return None, seq, lower
+
+
 def jsr(
     matrices: Any,
     *,
@@ -238,7 +262,7 @@ def jsr(
     cert: PolytopeNorm | QuadraticNorm | None = None
     upper, used, exact = math.inf, "quadratic", False
     if method in ("auto", "polytope") and lower > 0:
-        poly = invariant_polytope(A, seq, max_vertices)
+        poly, seq, lower = _polytope_candidates(A, seq, lower, max_vertices)
         if poly is not None:
             upper, cert, used, exact = poly.bound(A), poly, "polytope", True
     if cert is None or (method == "auto" and upper > lower * (1 + 1e-6)):

@@ -11,9 +11,12 @@ from robust_oco_cert.exceptions import InputError, UnstableSystemError
 from robust_oco_cert.lft import Estimator
 from robust_oco_cert.systems import DiscreteSystem
 
-#: Period-6 sign pattern of the paper example (output realization): rho(product) = 1 at this
-#: beta (independent root of the 6-step product built from the definitions below).
-OUTPUT_MARGINAL = 1.84571
+#: Paper example (output realization). The period-6 sign pattern (+, -, -, -, -, -) has
+#: rho(product) = 1 at 1.845714, but it is not the boundary: a period-61 pattern (runs of five
+#: "-" or four between "+", and "++" once per period) is marginal at 1.8235532, and the invariant
+#: polytope of that pattern closes just below it. The time-domain checks below are independent.
+OUTPUT_MARGINAL = 1.8235531671
+OUTPUT_PERIOD6_MARGINAL = 1.845714
 
 
 def simulate_definitions(A, B, K, Delta, gains, x0, H):
@@ -95,18 +98,21 @@ def output_boundary() -> StabilityBoundary:
 def test_paper_output_bracket(output_boundary: StabilityBoundary) -> None:
     b = output_boundary
     assert b.certified and b.verify()
-    assert b.beta < b.beta_upper
-    assert b.beta_upper == pytest.approx(OUTPUT_MARGINAL, abs=1e-5)
-    assert b.witness_period == 6 and b.witness_rate > 1.0
-    # the witness is the sign pattern (+, -, -, -, -, -) up to rotation (vertex 0 is +beta)
+    assert b.beta < b.beta_upper and b.width <= 1e-3
+    assert b.beta_upper == pytest.approx(OUTPUT_MARGINAL, rel=1e-9)
+    assert b.witness_period == 61 and b.witness_rate > 1.0
+    assert type(b.certificate).__name__ == "PolytopeNorm"
     signs = np.sign(b.witness_gains[:, 0, 0])
-    assert sorted(signs.tolist()) == [-1.0] * 5 + [1.0]
-    # independent check of the witness in the definitions' loop: product of 6 steps
+    assert int((signs > 0).sum()) == 12
+    # independent check of the witness in the definitions' loop, over whole periods: it grows
+    # 0.1 % above beta_upper (which is below the period-6 boundary) and decays 0.1 % below
     ex = lai_seiler("output")
+    p = b.witness_period
     for beta, grows in ((b.beta_upper * 1.001, True), (b.beta_upper * 0.999, False)):
+        assert beta < OUTPUT_PERIOD6_MARGINAL
         gains = np.tile(np.sign(b.witness_gains) * beta, (1000, 1, 1))
         x = simulate_definitions(ex.A, ex.B, ex.K, ex.Delta, gains, np.ones(1), 1)
-        assert (abs(x[-1, 0]) > abs(x[3000, 0])) == grows  # same phase of the period
+        assert (abs(x[-1, 0]) > abs(x[-1 - 500 * p, 0])) == grows  # same phase of the period
     # growth shown in the result: the witness diverges in the loop at growth_beta
     assert b.growth[-1] > b.growth[len(b.growth) // 2] + 1.0
     # constant gains: an LTI M is admissible, so its boundary is not below the certified beta

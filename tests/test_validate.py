@@ -32,8 +32,9 @@ PERIODIC_RATE_RTOL = 1e-9
 # ||T|| = 0.84825776378 (robust_oco_cert.norms, certified bracket of width < 1e-10).
 BETA_KNOWN_OUTPUT = 1.17888694061
 
-# Certified end of the exact boundary (robust_oco_cert.boundary.stability_boundary, verified
-# extremal norm; docs/boundary.md): the loop is proven stable for every admissible sequence below.
+# Proven stable for every admissible sequence: below the certified end of the exact boundary
+# (robust_oco_cert.boundary.stability_boundary, a verified invariant polytope at 1.8235513 and
+# 0.5528297; docs/boundary.md).
 CERTIFIED_BOUNDARY = {"output": 1.7575, "scaled": 0.5291}
 
 FAST = {"T": 800, "n_random": 6, "n_periodic": 4, "max_products": 1024}
