@@ -76,6 +76,8 @@ def main() -> None:
         dt = time.perf_counter() - t0
         w_t, s_t = TARGETS[name]
         kind = type(b.certificate).__name__
+        if kind == "PolytopeNorm":
+            kind += f" of {b.certificate.n_vertices} vertices"
         row = {"plant": name, "beta": b.beta, "beta_upper": b.beta_upper, "width": b.width,
                "certificate": kind, "period": b.witness_period, "seconds": dt,
                "width_ratio": b.width / w_t, "time_ratio": dt / s_t,

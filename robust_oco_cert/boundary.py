@@ -19,7 +19,12 @@ polytope grows and contains ``M = 0``), so the boundary is found by bisection.
 :func:`stability_boundary` returns the bracket ``[β, β_upper]``:
 
 * ``β`` is **certified**: a verified extremal norm
-  (:mod:`robust_oco_cert.joint_spectral_radius`) in which every vertex matrix contracts;
+  (:mod:`robust_oco_cert.joint_spectral_radius`) in which every vertex matrix contracts. For
+  loops of up to 6 states it is the invariant polytope of the witness's product
+  (:func:`robust_oco_cert.extremal_norms.hull_polytope`) at ``β_upper / (1 + rtol)``; when the
+  polytope keeps growing instead, its vertices' words contain a product of a larger rate,
+  whose crossing lowers ``β_upper``, and the search restarts from it. Otherwise, and when no
+  polytope closes, quadratic norms on lifted products, bisected;
 * ``β_upper`` has a **witness**: a periodic vertex sequence whose one-period product has spectral
   radius ``> 1`` at ``β_upper``, proven for the exact product of the exact vertex matrices
   (:func:`robust_oco_cert.matrix_products.proven_rate`); repeated, it makes the true loop grow
@@ -679,7 +684,7 @@ def stability_boundary(
     max_length : int, optional
         Longest product examined by the witness search.
     max_vertices : int, optional
-        Largest invariant polytope tried.
+        Largest invariant polytope tried (vertex pairs; loops of up to 6 states).
     n_constant : int, optional
         Random directions of the constant-gain search.
     T : int, optional
