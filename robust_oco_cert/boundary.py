@@ -20,15 +20,15 @@ polytope grows and contains ``M = 0``), so the boundary is found by bisection.
 
 * ``β`` is **certified**: a verified extremal norm
   (:mod:`robust_oco_cert.joint_spectral_radius`) in which every vertex matrix contracts. For
-  loops of up to 6 states it is the invariant polytope of the witness's product
-  (:func:`robust_oco_cert.extremal_norms.hull_polytope`) at ``β_upper / (1 + rtol)``; when the
-  polytope keeps growing instead, its vertices' words contain a product of a larger rate,
-  whose crossing lowers ``β_upper``, and the search restarts from it. Otherwise, and when no
+  loops of up to 4 states and 8 vertex matrices it is the invariant polytope of the witness's
+  product (:func:`robust_oco_cert.extremal_norms.hull_polytope`) at ``β_upper / (1 + rtol)``;
+  when the polytope keeps growing instead, its vertices' words contain a product of a larger
+  rate, whose crossing lowers ``β_upper``, and the search restarts from it. Otherwise, and when no
   polytope closes, quadratic norms on lifted products, bisected;
 * ``β_upper`` has a **witness**: a periodic vertex sequence whose one-period product has spectral
-  radius ``> 1`` at ``β_upper``, proven for the exact product of the exact vertex matrices
-  (:func:`robust_oco_cert.matrix_products.proven_rate`); repeated, it makes the true loop grow
-  exponentially.
+  radius ``> 1 + 1e-10`` at ``β_upper``, proven for the exact product of the stored vertex
+  matrices (:func:`robust_oco_cert.matrix_products.proven_rate`; the margin covers the
+  rounding of forming the loop matrices); repeated, it makes the true loop grow exponentially.
 
 Between the two no claim is made; the boundary itself is where ``ρ(Π(β)) = 1`` for the
 spectrum-maximising product, not where a simulated growth rate crosses a threshold. The
@@ -50,7 +50,14 @@ import numpy as np
 from ._validation import check_count, check_positive, read_only
 from .adversaries import affine_error, window_realization
 from .exceptions import InputError, NumericalError
-from .extremal_norms import HULL_MAX_DIM, PolytopeNorm, QuadraticNorm, hull_polytope, quadratic_norm
+from .extremal_norms import (
+    HULL_MAX_DIM,
+    HULL_MAX_MATRICES,
+    PolytopeNorm,
+    QuadraticNorm,
+    hull_polytope,
+    quadratic_norm,
+)
 from .lft import DeltaLoop, Estimator, build_lft, closed_loop_with_delta
 from .matrix_products import WITNESS_MARGIN, best_products, product_rate, proven_rate
 from .oco import MAX_H
@@ -273,8 +280,8 @@ class StabilityBoundary:
         stable (``certificate.upper < 1``).
     beta_upper : float
         Witnessed: the periodic vertex sequence ``witness`` at ``beta_upper`` has
-        ``ρ(Π)^{1/p} ≥ witness_rate > 1``, proven (``nan`` if no witness was found up to
-        ``beta_max``).
+        ``ρ(Π)^{1/p} ≥ witness_rate > 1 + WITNESS_MARGIN``, proven for the stored loop matrices
+        (``nan`` if no witness was found up to ``beta_max``).
     certified : bool
         Whether ``beta`` carries a verified certificate (``False`` only if even ``beta = 0``
         could not be certified, which cannot happen for a stable baseline loop).
@@ -346,12 +353,13 @@ class StabilityBoundary:
         """Re-check both ends without any solver.
 
         The stored extremal norm must bound the JSR of the vertex set at ``beta`` below 1, and
-        the witness product at ``beta_upper`` must have a proven ``ρ^{1/p} > 1``.
+        the witness product at ``beta_upper`` must have a proven ``ρ^{1/p} > 1 + WITNESS_MARGIN``.
         """
         A = self.loop.vertices(self.beta)
         ok = self.certificate.bound(A) < 1.0
         if self.witness:
-            ok = ok and self.loop.proven_rate(self.beta_upper, self.witness) > 1.0
+            ok = ok and (self.loop.proven_rate(self.beta_upper, self.witness)
+                         > 1.0 + WITNESS_MARGIN)
         return bool(ok)
 
     def __repr__(self) -> str:
@@ -442,13 +450,15 @@ def _crossing(loop: SwitchedLoop, seq: tuple[int, ...], lo: float, hi: float) ->
     The crossing ``ρ(Π(β))^{1/p} = 1`` is bisected on the floating-point rate (``hi`` must
     have one above ``1 + WITNESS_MARGIN``); the end returned is the crossing raised by the
     smallest power of ten (from ``1e-15`` to ``1e-6``, relative) at which
-    :meth:`SwitchedLoop.proven_rate` proves the divergence.
+    :meth:`SwitchedLoop.proven_rate` exceeds ``1 + WITNESS_MARGIN``. The proof is for the
+    stored loop matrices; the margin covers the rounding of forming them from the plant,
+    which a loop built another way (the soundness campaign's) sees as ``~1e-13``.
     """
     if not product_rate(loop.vertices(hi), seq) > 1.0 + WITNESS_MARGIN:
         return None
     end = marginal_beta(lambda b: product_rate(loop.vertices(b), seq), lo, hi)[1]
     for bump in (0.0, *(10.0**-k for k in range(15, 5, -1))):
-        if loop.proven_rate(end * (1.0 + bump), seq) > 1.0:
+        if loop.proven_rate(end * (1.0 + bump), seq) > 1.0 + WITNESS_MARGIN:
             return end * (1.0 + bump)
     return None
 
@@ -684,7 +694,7 @@ def stability_boundary(
     max_length : int, optional
         Longest product examined by the witness search.
     max_vertices : int, optional
-        Largest invariant polytope tried (vertex pairs; loops of up to 6 states).
+        Largest invariant polytope tried (vertex pairs; loops of up to 4 states).
     n_constant : int, optional
         Random directions of the constant-gain search.
     T : int, optional
@@ -730,7 +740,7 @@ def stability_boundary(
         lift = max(1, int(math.floor(math.log(16) / math.log(loop.n_vertices))))
     lift = check_count(lift, "lift", minimum=1, maximum=8)
     got: tuple[PolytopeNorm | QuadraticNorm, float] | None = None
-    if seq is not None and loop.nz <= HULL_MAX_DIM:
+    if seq is not None and loop.nz <= HULL_MAX_DIM and loop.n_vertices <= HULL_MAX_MATRICES:
         b_up, seq, got = _polytope_search(loop, b_up, seq, want, max_vertices)
         hi = b_up
         rate = loop.proven_rate(b_up, seq)

@@ -4,7 +4,7 @@
   ``k`` (a semidefinite program solved by cvxpy/Clarabel, bisection on ``γ``): ``JSR ≤ γ^{1/k}``.
 * :class:`PolytopeNorm` — the invariant polytope of Guglielmi and Protasov (Found. Comput. Math.
   13, 2013) grown from the leading eigenvector of a candidate product; when it closes it proves
-  that the candidate is spectrum-maximising. Up to dimension 6 the polytope is kept as a convex
+  that the candidate is spectrum-maximising. Up to dimension 4 the polytope is kept as a convex
   hull (Qhull): a level of the growth is one hull, and the coefficients of the certificate are
   barycentric coordinates in a facet. When it keeps growing, the words of its largest vertices
   contain products of a larger rate (the algorithm's own test of the candidate):
@@ -41,8 +41,11 @@ __all__ = ["QuadraticNorm", "PolytopeNorm", "polytope_norm", "quadratic_norm",
 
 #: Relative slack with which an image counts as inside the polytope (enters the bound).
 _INSIDE_TOL = 1e-10
-#: Largest dimension for which the polytope is grown as a convex hull (Qhull) instead of by LPs.
-HULL_MAX_DIM = 6
+#: Largest dimension for which the polytope is grown as a convex hull (Qhull) instead of by LPs
+#: (hulls of thousands of points in 5 and 6 dimensions took minutes per level).
+HULL_MAX_DIM = 4
+#: Largest number of matrices for which the polytope is grown as a convex hull.
+HULL_MAX_MATRICES = 8
 #: Relative excess of a product's rate over the candidate's that makes it a better candidate.
 _BETTER = 1e-9
 #: Relative width of the bisection on ``γ`` of the quadratic norm.
@@ -235,7 +238,7 @@ def invariant_polytope(
 ) -> PolytopeNorm | None:
     """Guglielmi–Protasov algorithm with the candidate ``seq``; ``None`` if it does not close."""
     m, n, _ = A.shape
-    if n <= HULL_MAX_DIM:
+    if n <= HULL_MAX_DIM and m <= HULL_MAX_MATRICES:
         return hull_polytope(A, seq, max_vertices=max_vertices)[0]
     lam = product_rate(A, seq)
     if not lam > 0:
@@ -329,10 +332,31 @@ def _best_suffix(An: np.ndarray, word: tuple[int, ...]) -> tuple[float, tuple[in
     return float(rate[k]), tuple(word[len(word) - 1 - k:])
 
 
-def _hull(V: np.ndarray) -> Any:
+#: Largest (images x facets) tested in one level of the hull growth; beyond it the growth
+#: gives up (it bounds the time and memory of a level).
+_HULL_WORK = 4e8
+#: Qhull options of the growing hull: joggled input (simplicial facets, no precision merges);
+#: the growth only steers the search, the certificate is checked on the exact vertices.
+_QHULL_GROWTH = "QJ"
+#: Rows per block of the image-facet products (bounds their memory to about 64 MB).
+_BLOCK = 1024
+
+
+def _facet_values(X: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``max_k F_k · x`` for every row ``x`` of ``X``, in blocks of rows and facets."""
+    out = np.full(X.shape[0], -np.inf)
+    for a in range(0, X.shape[0], _BLOCK):
+        for b in range(0, F.shape[0], 8 * _BLOCK):
+            out[a:a + _BLOCK] = np.maximum(out[a:a + _BLOCK],
+                                           (X[a:a + _BLOCK] @ F[b:b + 8 * _BLOCK].T).max(axis=1))
+    return out
+
+
+def _hull(V: np.ndarray, options: str | None = None) -> Any:
+    """Convex hull of ``±V`` (Qhull; ``options`` as for :class:`scipy.spatial.ConvexHull`)."""
     from scipy.spatial import ConvexHull  # lazy: keeps the package import light
 
-    return ConvexHull(np.vstack([V, -V]))
+    return ConvexHull(np.vstack([V, -V]), qhull_options=options)
 
 
 def _hull_certificate(A: np.ndarray, lam: float, V: np.ndarray, seq: tuple[int, ...]
@@ -348,24 +372,24 @@ def _hull_certificate(A: np.ndarray, lam: float, V: np.ndarray, seq: tuple[int, 
 
     m, n, _ = A.shape
     N = V.shape[0]
-    hull = _hull(V)
+    hull = _hull(V, _QHULL_GROWTH)  # joggled: simplicial facets (the ties below are rare)
     pts = np.vstack([V, -V])
     F = hull.equations[:, :-1] / -hull.equations[:, -1:]
     X = np.einsum("aij,bj->bai", A / lam, V)  # (N, m, n)
-    vals = X @ F.T  # (N, m, facets)
-    top = vals.max(axis=2)
     coeffs = []
     for i in range(m):
         C = sp.lil_matrix((N, N))
+        top = _facet_values(X[:, i], F)
         for j in range(N):
             x, done = X[j, i], False
-            for k in np.flatnonzero(vals[j, i] >= top[j, i] - 1e-9 * abs(top[j, i])):
+            vals = F @ x
+            for k in np.flatnonzero(vals >= top[j] - 1e-9 * abs(top[j])):
                 idx = hull.simplices[k]
                 try:
                     c = np.linalg.solve(pts[idx].T, x)
                 except np.linalg.LinAlgError:
                     continue
-                if c.min() >= -1e-9 * abs(top[j, i]):
+                if c.min() >= -1e-9 * abs(top[j]):
                     for q, pt in enumerate(idx):
                         C[pt % N, j] += (1.0 if pt < N else -1.0) * c[q] * lam
                     done = True
@@ -384,7 +408,7 @@ def hull_polytope(
     A: np.ndarray, seq: tuple[int, ...], *, max_levels: int = 400, check_every: int = 10,
     max_vertices: int = 20000, slack: float = _INSIDE_TOL,
 ) -> tuple[PolytopeNorm | None, tuple[int, ...] | None]:
-    """Grow the invariant polytope of the candidate ``seq`` as a convex hull (``n ≤ 6``).
+    """Grow the invariant polytope of the candidate ``seq`` as a convex hull (``n ≤ 4``).
 
     Level ``k`` adds the images ``A_i v / ρ(Π)^{1/p}`` of the vertices added at level ``k − 1``
     that fall outside the hull (only the hull's vertices have images). Every ``check_every`` levels
@@ -400,7 +424,7 @@ def hull_polytope(
         (relative), if one was found; ``(None, None)`` when neither happened within the
         budget, or the candidate's leading eigenvalue is complex.
     """
-    from scipy.spatial import ConvexHull, QhullError  # lazy: keeps the package import light
+    from scipy.spatial import QhullError  # lazy: keeps the package import light
 
     lam = product_rate(A, seq)
     if not lam > 0:
@@ -417,56 +441,45 @@ def hull_polytope(
         X = np.einsum("aij,bj->bai", An, V).reshape(-1, n)
         words = words + [w + (i,) for w in words for i in range(A.shape[0])]
         V = np.vstack([V, X])
-    try:  # Qhull's incremental mode: a level costs what its new points cost
-        hull = ConvexHull(np.vstack([V, -V]), incremental=True, qhull_options="Qt Q12")
+    try:
+        hull = _hull(V, _QHULL_GROWTH)
     except QhullError:  # the orbit spans a subspace only
         return None, None
-    words = words + words  # one entry per point of the hull, ``x`` and ``−x`` alike
-    plus = np.r_[np.ones(len(V), bool), np.zeros(len(V), bool)]
-    try:
-        for level in range(1, max_levels + 1):
-            on_hull = np.zeros(len(plus), bool)
-            on_hull[hull.vertices] = True
-            if level == 1:
-                frontier = np.flatnonzero(on_hull & plus)
-            F = hull.equations[:, :-1] / -hull.equations[:, -1:]
-            X = np.einsum("aij,bj->bai", An, hull.points[frontier])
-            a, i = np.nonzero((X @ F.T).max(axis=2) > 1.0 + slack)
-            if a.size == 0:
-                return _hull_certificate(A, lam, hull.points[on_hull & plus], seq), None
-            n0, k = len(plus), a.size
-            if int((on_hull & plus).sum()) + k > max_vertices:
-                return None, None
-            new_words = [words[frontier[q]] + (int(j),) for q, j in zip(a, i, strict=True)]
+    keep = np.unique(hull.vertices % len(V))
+    V, words = V[keep], [words[k] for k in keep]
+    frontier = np.arange(len(V))
+    for level in range(1, max_levels + 1):
+        F = hull.equations[:, :-1] / -hull.equations[:, -1:]
+        if F.shape[0] * frontier.size * A.shape[0] > _HULL_WORK:
+            return None, None
+        X = np.einsum("aij,bj->bai", An, V[frontier])
+        out = _facet_values(X.reshape(-1, n), F).reshape(X.shape[:2]) > 1.0 + slack
+        a, i = np.nonzero(out)
+        if a.size == 0:
             try:
-                hull.add_points(np.vstack([X[a, i], -X[a, i]]))
-            except QhullError:  # precision trouble of the incremental hull: rebuild it
-                keep = np.flatnonzero(on_hull)
-                old_points = hull.points[keep]
-                hull.close()
-                words = [words[q] for q in keep]
-                plus = plus[keep]
-                n0 = len(keep)
-                hull = ConvexHull(np.vstack([old_points, X[a, i], -X[a, i]]),
-                                  incremental=True, qhull_options="Qt Q12")
-            words += new_words + new_words
-            plus = np.r_[plus, np.ones(k, bool), np.zeros(k, bool)]
-            on_hull = np.zeros(len(plus), bool)
-            on_hull[hull.vertices] = True
-            frontier = n0 + np.flatnonzero(on_hull[n0:n0 + k])
-            if level % check_every == 0:
-                cand = np.flatnonzero(on_hull & plus)
-                best, better = math.log1p(_BETTER), None
-                for q in cand[np.argsort(-np.linalg.norm(hull.points[cand], axis=1))[:20]]:
-                    r, w = _best_suffix(An, words[q])
-                    if r > best:
-                        best, better = r, primitive(w)
-                if better is not None:
-                    return None, better
-    except QhullError:
-        return None, None
-    finally:
-        hull.close()
+                return _hull_certificate(A, lam, V, seq), None
+            except QhullError:
+                return None, None
+        if len(V) + a.size > max_vertices:
+            return None, None
+        n0 = len(V)
+        V = np.vstack([V, X[a, i]])
+        words += [words[frontier[q]] + (int(j),) for q, j in zip(a, i, strict=True)]
+        try:  # a fresh hull per level (Qhull's incremental mode crashed on some inputs)
+            hull = _hull(V, _QHULL_GROWTH)
+        except QhullError:
+            return None, None
+        keep = np.unique(hull.vertices % len(V))  # the pruned set has the same hull
+        frontier = np.flatnonzero(keep >= n0)
+        V, words = V[keep], [words[k] for k in keep]
+        if level % check_every == 0:
+            best, better = math.log1p(_BETTER), None
+            for q in np.argsort(-np.linalg.norm(V, axis=1))[:20]:
+                r, w = _best_suffix(An, words[q])
+                if r > best:
+                    best, better = r, primitive(w)
+            if better is not None:
+                return None, better
     return None, None
 
 

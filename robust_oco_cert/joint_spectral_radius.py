@@ -20,7 +20,7 @@ For ``Σ = {A_1, …, A_m}`` the joint spectral radius is
     it is invariant. When it terminates it *proves* ``JSR = ρ(Π)^{1/k}`` (the bracket is exact
     up to the rounding margin of the check). When it keeps growing, the words of its largest
     vertices contain a product of a larger rate, which becomes the candidate (in dimension
-    ``n ≤ 6``, where the polytope is a convex hull). Each image is written as
+    ``n ≤ 4``, where the polytope is a convex hull). Each image is written as
     ``A_i v_j = V c_ij + r_ij`` with coefficients ``c_ij`` (barycentric coordinates in a facet,
     or a linear program); the check recomputes ``r_ij`` and bounds it with explicit rounding
     margins, so ``‖A_i‖_P ≤ max_j (‖c_ij‖_1 + ‖r_ij‖_P)`` holds for the stored floating-point
@@ -56,6 +56,7 @@ from ._validation import check_count, check_options, read_only
 from .exceptions import InputError, SolverError
 from .extremal_norms import (
     HULL_MAX_DIM,
+    HULL_MAX_MATRICES,
     PolytopeNorm,
     QuadraticNorm,
     hull_polytope,
@@ -180,7 +181,7 @@ def _polytope_candidates(
     A: np.ndarray, seq: tuple[int, ...], lower: float, max_vertices: int
 ) -> tuple[PolytopeNorm | None, tuple[int, ...], float]:
     """Invariant polytopes from ``seq``; a better product found on the way replaces it."""
-    if A.shape[1] > HULL_MAX_DIM:
+    if A.shape[1] > HULL_MAX_DIM or A.shape[0] > HULL_MAX_MATRICES:
         return invariant_polytope(A, seq, max_vertices), seq, lower
     for _ in range(_MAX_CANDIDATES):
         poly, better = hull_polytope(A, seq, max_vertices=max_vertices)

@@ -148,8 +148,8 @@ class _Evaluator:
         loop = self.loops[[lp.name for lp in self.loops].index(witness.plant)]
         unit = witness.period_gains / witness.beta
 
-        def proven(b: float) -> float:
-            return proven_period_rate(loop, b * unit)
+        def proven(b: float) -> float:  # with the margin for the rounding of the loop matrices
+            return proven_period_rate(loop, b * unit) / (1.0 + WITNESS_MARGIN)
 
         def found(b: float) -> float:  # floating-point rate, with the margin
             return math.exp(period_rate(loop, b * unit)) / (1.0 + WITNESS_MARGIN)

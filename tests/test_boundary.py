@@ -99,7 +99,7 @@ def test_paper_output_bracket(output_boundary: StabilityBoundary) -> None:
     b = output_boundary
     assert b.certified and b.verify()
     assert b.beta < b.beta_upper and b.width <= 1e-3
-    assert b.beta_upper == pytest.approx(OUTPUT_MARGINAL, rel=1e-9)
+    assert b.beta_upper == pytest.approx(OUTPUT_MARGINAL, rel=2e-8)  # proof margin: 1e-10 in rho
     assert b.witness_period == 61 and b.witness_rate > 1.0
     assert type(b.certificate).__name__ == "PolytopeNorm"
     signs = np.sign(b.witness_gains[:, 0, 0])

@@ -102,6 +102,6 @@ def test_boundary_witness_is_proven_and_forgeries_fail() -> None:
     b = stability_boundary((ex.A, ex.B), ex.K, ex.Delta, lift=1, n_constant=0)
     assert b.verify() and b.witness_rate > 1.0
     assert b.witness_rate <= product_rate(b.loop.vertices(b.beta_upper), b.witness)
-    # just below the proven crossing the proof must fail
-    low = dataclasses.replace(b, beta_upper=b.beta_upper * (1 - 1e-9))
+    # below the crossing (1e-7 relative; the end lies about 2e-9 above it) the proof must fail
+    low = dataclasses.replace(b, beta_upper=b.beta_upper * (1 - 1e-7))
     assert not low.verify()
