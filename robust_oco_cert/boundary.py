@@ -734,7 +734,6 @@ def stability_boundary(
         b_up, seq, rate, hi = math.nan, None, math.nan, beta_max
     else:
         b_up, seq = found
-        rate = loop.proven_rate(b_up, seq)
         hi = b_up
     if lift is None:
         lift = max(1, int(math.floor(math.log(16) / math.log(loop.n_vertices))))
@@ -743,6 +742,7 @@ def stability_boundary(
     if seq is not None and loop.nz <= HULL_MAX_DIM and loop.n_vertices <= HULL_MAX_MATRICES:
         b_up, seq, got = _polytope_search(loop, b_up, seq, want, max_vertices)
         hi = b_up
+    if seq is not None:
         rate = loop.proven_rate(b_up, seq)
     if got is None:
         got = _certify(loop, hi / (1.0 + want), lift)

@@ -343,7 +343,7 @@ _BLOCK = 1024
 
 
 def _facet_values(X: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """``max_k F_k · x`` for every row ``x`` of ``X``, in blocks of rows and facets."""
+    """Return ``max_k F_k · x`` for every row ``x`` of ``X``, in blocks of rows and facets."""
     out = np.full(X.shape[0], -np.inf)
     for a in range(0, X.shape[0], _BLOCK):
         for b in range(0, F.shape[0], 8 * _BLOCK):
@@ -379,17 +379,17 @@ def _hull_certificate(A: np.ndarray, lam: float, V: np.ndarray, seq: tuple[int, 
     coeffs = []
     for i in range(m):
         C = sp.lil_matrix((N, N))
-        top = _facet_values(X[:, i], F)
         for j in range(N):
             x, done = X[j, i], False
             vals = F @ x
-            for k in np.flatnonzero(vals >= top[j] - 1e-9 * abs(top[j])):
+            top = float(vals.max())
+            for k in np.flatnonzero(vals >= top - 1e-9 * abs(top)):
                 idx = hull.simplices[k]
                 try:
                     c = np.linalg.solve(pts[idx].T, x)
                 except np.linalg.LinAlgError:
                     continue
-                if c.min() >= -1e-9 * abs(top[j]):
+                if c.min() >= -1e-9 * abs(top):
                     for q, pt in enumerate(idx):
                         C[pt % N, j] += (1.0 if pt < N else -1.0) * c[q] * lam
                     done = True

@@ -308,26 +308,32 @@ def _real_eigenbasis(P: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]] | Non
     return np.array(cols).T, groups
 
 
-def _cone_bound(N: np.ndarray, U: np.ndarray, groups: list[np.ndarray], cut: int) -> float:
-    """Proven ``g`` with ``ρ(B) ≥ g`` for ``|B − N| ≤ U``, leading block ``groups[:cut]`` (or 0)."""
+def _norm_up(N: np.ndarray, U: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> float:
+    """Upper bound ``‖B_IJ‖_2 ≤ ‖N_IJ‖_2 + ‖U_IJ‖_F`` for ``|B − N| ≤ U``."""
+    blk = N[np.ix_(rows, cols)]
+    s2 = float(np.linalg.norm(blk, 2)) * (1 + 10 * blk.size * UNIT_ROUNDOFF)
+    return (s2 + float(np.sqrt((U[np.ix_(rows, cols)] ** 2).sum()))) * (
+        1.0 + gamma_n(2 * N.shape[0] + 4))
+
+
+def _cone_bound(N: np.ndarray, U: np.ndarray, groups: list[np.ndarray], pair: np.ndarray,
+                cut: int) -> float:
+    """Proven ``g`` with ``ρ(B) ≥ g`` for ``|B − N| ≤ U``, leading block ``groups[:cut]`` (or 0).
+
+    ``pair[I, J]`` is :func:`_norm_up` of the blocks of groups ``I`` and ``J``.
+    """
     n = N.shape[0]
     up = 1.0 + gamma_n(2 * n + 4)
     L = np.concatenate(groups[:cut])
     S = groups[cut:]
-
-    def norm_up(rows: np.ndarray, cols: np.ndarray) -> float:  # ‖B_IJ‖_2 ≤ ‖N_IJ‖_2 + ‖U_IJ‖_F
-        blk = N[np.ix_(rows, cols)]
-        s2 = float(np.linalg.norm(blk, 2)) * (1 + 10 * blk.size * UNIT_ROUNDOFF)
-        return (s2 + float(np.sqrt((U[np.ix_(rows, cols)] ** 2).sum()))) * up
-
     sv = np.linalg.svd(N[np.ix_(L, L)], compute_uv=False)
     a = (float(sv[-1]) - 10 * L.size * UNIT_ROUNDOFF * float(sv[0])) * (1 - 4 * UNIT_ROUNDOFF)
     a -= float(np.sqrt((U[np.ix_(L, L)] ** 2).sum())) * up
     if not S:
         return max(a, 0.0)
-    c = np.array([norm_up(J, L) for J in S])
-    s_row = np.array([sum(norm_up(J, K) for K in S) for J in S])
-    h = sum(norm_up(L, J) for J in S)
+    c = np.array([_norm_up(N, U, J, L) for J in S])
+    s_row = pair[cut:, cut:].sum(axis=1)
+    h = sum(_norm_up(N, U, L, J) for J in S)
     if not a > float(s_row.max()):
         return 0.0
     eps0 = float((c / (a - s_row)).max())
@@ -392,7 +398,8 @@ def proven_rate(factors: Any, errors: Any = None) -> float:
     R1 = (aX @ (R + g * np.abs(P)) @ aT + g * np.abs(XP) @ aT) * up + n * _UNDERFLOW
     c = f_inf / (1.0 - f_inf) * float((np.abs(N) + R1).sum(axis=1).max()) * up
     U = R1 + c
-    bound = max(_cone_bound(N, U, groups, k) for k in range(1, len(groups) + 1))
+    pair = np.array([[_norm_up(N, U, gi, gj) for gj in groups] for gi in groups])
+    bound = max(_cone_bound(N, U, groups, pair, k) for k in range(1, len(groups) + 1))
     if not bound > 0:
         return 0.0
     rate = math.exp((s * math.log(2.0) + math.log(bound)) / p)
