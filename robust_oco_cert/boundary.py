@@ -59,7 +59,13 @@ from .extremal_norms import (
     quadratic_norm,
 )
 from .lft import DeltaLoop, Estimator, build_lft, closed_loop_with_delta
-from .matrix_products import WITNESS_MARGIN, best_products, product_rate, proven_rate
+from .matrix_products import (
+    WITNESS_MARGIN,
+    best_concatenation,
+    best_products,
+    product_rate,
+    proven_rate,
+)
 from .oco import MAX_H
 from .systems import as_plant
 
@@ -404,8 +410,9 @@ def marginal_beta(rate: Callable[[float], float], lo: float, hi: float) -> tuple
     ``rate(β)`` is a lower bound on ``ρ(Π(β))^{1/p}`` of one fixed periodic gain sequence
     scaled to ``β``: with a proven bound (:meth:`SwitchedLoop.proven_rate`,
     :func:`robust_oco_cert.adversaries.proven_period_rate`) the sequence provably diverges at
-    the returned ``hi``. The bisection keeps ``rate(lo) ≤ 1 < rate(hi)`` and stops at the
-    resolution of floating point.
+    the returned ``hi``. The bracket (regula falsi on ``log rate`` with the Illinois
+    modification, safeguarded by bisection) keeps ``rate(lo) ≤ 1 < rate(hi)`` and stops at
+    the resolution of floating point.
 
     Parameters
     ----------
@@ -431,72 +438,141 @@ def marginal_beta(rate: Callable[[float], float], lo: float, hi: float) -> tuple
     >>> round(hi, 9), hi - lo < 1e-15
     (0.5, True)
     """
-    if not rate(hi) > 1.0:
+    r_hi = rate(hi)
+    if not r_hi > 1.0:
         raise InputError(f"rate(hi) must exceed 1 at hi = {hi!r}")
-    for _ in range(200):
+    # regula falsi on log rate (Illinois: a kept end's value is halved), bisection when a
+    # step leaves the bracket or two steps do not halve it
+    r_lo = rate(lo)
+    f_lo = math.log(r_lo) if 0.0 < r_lo <= 1.0 else -math.inf
+    f_hi, kept, width = math.log(r_hi), 0, hi - lo
+    for it in range(200):
         if hi - lo <= 4e-16 * hi:
             break
-        mid = 0.5 * (lo + hi)
-        if rate(mid) > 1.0:
-            hi = mid
+        mid = hi - f_hi * (hi - lo) / (f_hi - f_lo) if math.isfinite(f_lo) else math.nan
+        if not lo < mid < hi or (it and it % 2 == 0 and hi - lo > 0.5 * width):
+            mid = 0.5 * (lo + hi)
+        if it % 2 == 0:
+            width = hi - lo
+        r = rate(mid)
+        if r > 1.0:
+            hi, f_hi = mid, math.log(r)
+            f_lo, kept = (0.5 * f_lo if kept == -1 else f_lo), -1
         else:
             lo = mid
+            f_lo = math.log(r) if r > 0.0 else -math.inf
+            f_hi, kept = (0.5 * f_hi if kept == 1 else f_hi), 1
     return lo, hi
 
 
-def _crossing(loop: SwitchedLoop, seq: tuple[int, ...], lo: float, hi: float) -> float | None:
-    """Smallest ``β ≤ hi`` found where ``seq`` provably diverges (``None``: not provable).
+def _crossing(loop: SwitchedLoop, seq: tuple[int, ...], lo: float, hi: float,
+              prove: bool = True) -> float | None:
+    """Smallest ``β ≤ hi`` found where ``seq`` diverges (``None``: not found, or not provable).
 
-    The crossing ``ρ(Π(β))^{1/p} = 1`` is bisected on the floating-point rate (``hi`` must
-    have one above ``1 + WITNESS_MARGIN``); the end returned is the crossing raised by the
-    smallest power of ten (from ``1e-15`` to ``1e-6``, relative) at which
-    :meth:`SwitchedLoop.proven_rate` exceeds ``1 + WITNESS_MARGIN``. The proof is for the
-    stored loop matrices; the margin covers the rounding of forming them from the plant,
-    which a loop built another way (the soundness campaign's) sees as ``~1e-13``.
+    The crossing ``ρ(Π(β))^{1/p} = 1`` is bracketed on the floating-point rate (``hi`` must
+    have one above ``1 + WITNESS_MARGIN``). With ``prove``, the end returned is the crossing
+    raised by the smallest power of ten (from ``1e-15`` to ``1e-6``, relative) at which
+    :meth:`SwitchedLoop.proven_rate` exceeds ``1 + WITNESS_MARGIN``; without, it is the
+    floating-point end (for comparing candidates). The proof is for the stored loop matrices;
+    the margin covers the rounding of forming them from the plant, which a loop built another
+    way (the soundness campaign's) sees as ``~1e-13``.
     """
     if not product_rate(loop.vertices(hi), seq) > 1.0 + WITNESS_MARGIN:
         return None
     end = marginal_beta(lambda b: product_rate(loop.vertices(b), seq), lo, hi)[1]
-    for bump in (0.0, *(10.0**-k for k in range(15, 5, -1))):
-        if loop.proven_rate(end * (1.0 + bump), seq) > 1.0 + WITNESS_MARGIN:
-            return end * (1.0 + bump)
-    return None
+    return _proven_end(loop, seq, end) if prove else end
 
 
-def _greedy_cycle(A: np.ndarray, R: np.ndarray, steps: int, rng: np.random.Generator,
-                  max_period: int = 600) -> tuple[float, tuple[int, ...]]:
-    """Follow ``z ← argmax_i ‖R A_i z‖_2`` (normalised) and return the cycle it settles on.
+def _proven_end(loop: SwitchedLoop, seq: tuple[int, ...], end: float) -> float | None:
+    """Raise ``end`` until ``seq`` has a proven rate above ``1 + WITNESS_MARGIN``.
 
-    A found product (the rate of the cycle's product), not a bound on anything else.
+    The raise is by the smallest power of ten (``1e-15`` … ``1e-6``, relative, or none) that
+    proves it, found by bisection on the power; ``None`` if even ``1e-6`` does not.
     """
-    z = rng.standard_normal(A.shape[1])
-    picks = np.empty(steps, dtype=int)
-    RA = R @ A
+    bumps = (0.0, *(10.0**-k for k in range(15, 5, -1)))
+
+    def ok(i: int) -> bool:
+        return loop.proven_rate(end * (1.0 + bumps[i]), seq) > 1.0 + WITNESS_MARGIN
+
+    if not ok(len(bumps) - 1):
+        return None
+    lo, hi = -1, len(bumps) - 1  # ok(hi); ok(lo) unknown (or the virtual "never")
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return end * (1.0 + bumps[hi])
+
+
+def _greedy_cycles(A: np.ndarray, weights: list[np.ndarray], starts: int, steps: int,
+                   rng: np.random.Generator, max_period: int = 600
+                   ) -> list[tuple[float, tuple[int, ...]]]:
+    """Follow ``z ← argmax_i ‖R A_i z‖_2`` (normalised) and return the cycles it settles on.
+
+    One run per weight ``R`` and start (random ``z_0``), all stepped together. Found products
+    (the rates of the cycles' products), not bounds on anything else.
+    """
+    Rs = np.repeat(np.array(weights), starts, axis=0)  # (r, n, n)
+    RA = np.einsum("rij,mjk->rmik", Rs, A)
+    z = rng.standard_normal((len(Rs), A.shape[1]))
+    picks = np.empty((steps, len(Rs)), dtype=int)
+    runs = np.arange(len(Rs))
     for t in range(steps):
-        Z = A @ z
-        nrm = np.linalg.norm(RA @ z, axis=1)
-        i = int(np.argmax(nrm))
+        Y = np.einsum("mij,rj->rmi", A, z)
+        nrm = np.linalg.norm(np.einsum("rmij,rj->rmi", RA, z), axis=2)
+        i = np.argmax(nrm, axis=1)
         picks[t] = i
-        z = Z[i] / max(float(nrm[i]), 1e-300)
-    tail = picks[steps // 2:]
-    for p in range(1, min(max_period, tail.size // 3) + 1):
-        if np.array_equal(tail[p:], tail[:-p]):
-            seq = tuple(int(c) for c in tail[-p:])
-            return product_rate(A, seq), seq
-    return 0.0, (0,)
+        z = Y[runs, i] / np.maximum(nrm[runs, i], 1e-300)[:, None]
+    out = []
+    for tail in picks[steps // 2:].T:
+        got: tuple[float, tuple[int, ...]] = (0.0, (0,))
+        for p in range(1, min(max_period, tail.size // 3) + 1):
+            if np.array_equal(tail[p:], tail[:-p]):
+                seq = tuple(int(c) for c in tail[-p:])
+                got = (product_rate(A, seq), seq)
+                break
+        out.append(got)
+    return out
 
 
 def _best_candidate(A: np.ndarray, weights: list[np.ndarray], max_length: int,
-                    rng: np.random.Generator) -> tuple[float, tuple[int, ...]]:
-    """Best product of the branch-and-bound search and of greedy cycles in a few norms."""
-    best = best_products(A, max_length=max_length, keep=max(32, _SEARCH_PRODUCTS // len(A)),
-                         budget=20 * _SEARCH_PRODUCTS)
-    for R in weights:
-        for _ in range(_GREEDY_STARTS):
-            got = _greedy_cycle(A, R, _GREEDY_STEPS, rng)
-            if got[0] > best[0]:
-                best = got
-    return best
+                    rng: np.random.Generator, seen: list[tuple[int, ...]]
+                    ) -> tuple[float, tuple[int, ...]]:
+    """Best product of the branch-and-bound search and of greedy cycles in a few norms.
+
+    They are improved by joining them with each other and with the ``seen`` sequences
+    (:func:`~robust_oco_cert.matrix_products.best_concatenation`).
+    """
+    found = [best_products(A, max_length=max_length, keep=max(32, _SEARCH_PRODUCTS // len(A)),
+                           budget=20 * _SEARCH_PRODUCTS)]
+    found += _greedy_cycles(A, weights, _GREEDY_STARTS, _GREEDY_STEPS, rng)
+    return best_concatenation(A, [seq for _, seq in found] + seen)
+
+
+def _join_down(loop: SwitchedLoop, hi: float, seq: tuple[int, ...],
+               seen: list[tuple[int, ...]]) -> tuple[float, tuple[int, ...]]:
+    """Lower the witness end by joining the ``seen`` sequences at the current crossing.
+
+    Which of two sequences grows faster depends on ``β``, so joins that lost at an earlier
+    crossing can win at a lower one. Candidates are compared by their floating-point
+    crossings and only the last is proven (``hi`` must be proven for ``seq``). Appends what
+    it finds to ``seen``.
+    """
+    start, first = hi, seq
+    for _ in range(_MAX_CANDIDATES):
+        below = hi * (1 - 1e-9)
+        rate, w = best_concatenation(loop.vertices(below), seen)
+        if rate <= 1.0 + WITNESS_MARGIN:
+            break
+        h2 = _crossing(loop, w, 0.0, below, prove=False)
+        if h2 is None or not h2 < hi:
+            break
+        hi, seq = h2, w
+        seen.append(w)
+    if hi < start:
+        proven = _proven_end(loop, seq, hi)
+        if proven is not None and proven < start:
+            return proven, seq
+    return start, first
 
 
 def _greedy_weights(loop: SwitchedLoop) -> list[np.ndarray]:
@@ -520,8 +596,9 @@ def _find_witness(
     scale = float(np.linalg.norm(loop.Bz, 2) * np.linalg.norm(loop.Cz, 2))
     b = 1.0 / max(scale, 1e-300)
     lo = 0.0
+    seen: list[tuple[int, ...]] = []
     while True:
-        rate, seq = _best_candidate(loop.vertices(b), weights, max_length, rng)
+        rate, seq = _best_candidate(loop.vertices(b), weights, max_length, rng, seen)
         if rate > 1.0 + WITNESS_MARGIN:
             break
         lo = b
@@ -531,14 +608,17 @@ def _find_witness(
     hi = _crossing(loop, seq, lo, b)
     if hi is None:
         return None
+    seen.append(seq)
     for _ in range(20):  # improve: a better product at the crossing lowers it
-        rate, s2 = _best_candidate(loop.vertices(hi * (1 - 1e-9)), weights, max_length, rng)
+        rate, s2 = _best_candidate(loop.vertices(hi * (1 - 1e-9)), weights, max_length, rng,
+                                   seen)
         if rate <= 1.0 + WITNESS_MARGIN:
             break
         h2 = _crossing(loop, s2, 0.0, hi * (1 - 1e-9))
         if h2 is None or not h2 < hi:
             break
         seq, hi = s2, h2
+        seen.append(seq)
     return hi, seq
 
 
@@ -562,6 +642,7 @@ def _polytope_search(
     Returns the (possibly lowered) witness end and sequence and, if a polytope closed and
     verifies, the certificate at ``hi / (1 + want)`` with its bound.
     """
+    seen = [seq]
     for _ in range(_MAX_CANDIDATES):
         A = loop.vertices(hi / (1.0 + want))
         # images may stick out by a quarter of the candidate's distance to rate 1
@@ -575,7 +656,8 @@ def _polytope_search(
         h2 = _crossing(loop, better, 0.0, hi)
         if h2 is None or not h2 < hi:
             break
-        hi, seq = h2, better
+        seen.append(better)
+        hi, seq = _join_down(loop, h2, better, seen)
     return hi, seq, None
 
 

@@ -5,10 +5,11 @@
 * :class:`PolytopeNorm` — the invariant polytope of Guglielmi and Protasov (Found. Comput. Math.
   13, 2013) grown from the leading eigenvector of a candidate product; when it closes it proves
   that the candidate is spectrum-maximising. Up to dimension 4 the polytope is kept as a convex
-  hull (Qhull): a level of the growth is one hull, and the coefficients of the certificate are
+  hull (Qhull), rebuilt every few levels, and the coefficients of the certificate are
   barycentric coordinates in a facet. When it keeps growing, the words of its largest vertices
   contain products of a larger rate (the algorithm's own test of the candidate):
-  :func:`hull_polytope` returns the best such product, and the search restarts from it.
+  :func:`hull_polytope` joins them into the best product it finds, and the search restarts
+  from it.
 
 Both bounds are recomputed from the stored floating-point data with explicit rounding margins
 (module docstring of :mod:`~robust_oco_cert.joint_spectral_radius`).
@@ -28,6 +29,7 @@ from ._validation import check_count, read_only
 from .exceptions import DimensionError, SolverError
 from .matrix_products import (
     as_family,
+    best_concatenation,
     check_sequence,
     primitive,
     product,
@@ -338,6 +340,11 @@ _HULL_WORK = 4e8
 #: Qhull options of the growing hull: joggled input (simplicial facets, no precision merges);
 #: the growth only steers the search, the certificate is checked on the exact vertices.
 _QHULL_GROWTH = "QJ"
+#: Levels between rebuilds of the growing hull (a rebuild costs as much as testing several
+#: levels of images against the last hull, which stays valid: it lies inside the current one).
+_HULL_EVERY = 5
+#: Facets sampled for the start of the walk of :func:`_exit_facets`.
+_WALK_STARTS = 256
 #: Rows per block of the image-facet products (bounds their memory to about 64 MB).
 _BLOCK = 1024
 
@@ -359,13 +366,38 @@ def _hull(V: np.ndarray, options: str | None = None) -> Any:
     return ConvexHull(np.vstack([V, -V]), qhull_options=options)
 
 
+def _exit_facets(X: np.ndarray, F: np.ndarray, neighbors: np.ndarray) -> np.ndarray:
+    """Facet of largest ``F_k · x`` for every row ``x`` of ``X``, found by walking the hull.
+
+    From the best of a few sampled facets each point moves to its best neighbouring facet
+    while that one is better. The walk can stop at a tie or a near-tie short of the maximum;
+    the caller confirms each facet by its barycentric coordinates.
+    """
+    S = np.linspace(0, len(F) - 1, min(_WALK_STARTS, len(F))).astype(int)
+    top = S[np.argmax(X @ F[S].T, axis=1)]
+    cur = np.einsum("ki,ki->k", X, F[top])
+    act = np.arange(len(X))
+    for _ in range(len(F)):
+        if not act.size:
+            break
+        nb = neighbors[top[act]]
+        vals = np.einsum("ki,kli->kl", X[act], F[nb])
+        j = np.argmax(vals, axis=1)
+        v = vals[np.arange(act.size), j]
+        up = v > cur[act]
+        top[act[up]], cur[act[up]] = nb[up, j[up]], v[up]
+        act = act[up]
+    return top
+
+
 def _hull_certificate(A: np.ndarray, lam: float, V: np.ndarray, seq: tuple[int, ...]
                       ) -> PolytopeNorm:
     """Coefficients of every image ``A_i v_j / lam`` in barycentric coordinates of a facet.
 
-    Qhull triangulates non-simplicial facets, so several simplices share the hyperplane the ray
-    through an image leaves by; the one whose barycentric coordinates are non-negative is used
-    (an LP when none is found).
+    The facet an image's ray leaves by is the one of largest value (:func:`_exit_facets`,
+    confirmed by the coordinates); Qhull triangulates
+    non-simplicial facets, so when that simplex's coordinates are not all non-negative the
+    simplices sharing its hyperplane are tried, and an LP is the last resort.
     """
     import scipy.sparse as sp
     from scipy.linalg import qr  # lazy: keeps the package import light
@@ -375,30 +407,49 @@ def _hull_certificate(A: np.ndarray, lam: float, V: np.ndarray, seq: tuple[int, 
     hull = _hull(V, _QHULL_GROWTH)  # joggled: simplicial facets (the ties below are rare)
     pts = np.vstack([V, -V])
     F = hull.equations[:, :-1] / -hull.equations[:, -1:]
-    X = np.einsum("aij,bj->bai", A / lam, V)  # (N, m, n)
+    X = np.einsum("aij,bj->abi", A / lam, V).reshape(-1, n)  # row i N + j: image of v_j by A_i
+    top = _exit_facets(X, F, hull.neighbors)
+    simp = hull.simplices[top]  # (m N, n) point indices
+    M = np.transpose(pts[simp], (0, 2, 1))
+    # near-singular simplices (a joggled hull can have slivers) go to the slow path
+    flat = ~(np.abs(np.linalg.det(M)) > 1e-12 * np.prod(np.linalg.norm(M, axis=1), axis=1))
+    M[flat] = np.eye(n)
+    c = np.linalg.solve(M, X[:, :, None])[:, :, 0]
+    val = np.einsum("ki,ki->k", X, F[top])
+    ok = ~flat & np.all(c >= -1e-9 * np.abs(val)[:, None], axis=1)
+    rows, cols, vals = [], [], []
+    sign = np.where(simp < N, 1.0, -1.0)
+    good = np.flatnonzero(ok)
+    rows.append((simp[good] % N).ravel())
+    cols.append(np.repeat(good, n))
+    vals.append((sign[good] * c[good] * lam).ravel())
+    for r in np.flatnonzero(~ok):  # ties and degenerate simplices: the slow path
+        x, done = X[r], False
+        fv = F @ x
+        best = float(fv.max())
+        for k in np.flatnonzero(fv >= best - 1e-9 * abs(best)):
+            idx = hull.simplices[k]
+            try:
+                cc = np.linalg.solve(pts[idx].T, x)
+            except np.linalg.LinAlgError:
+                continue
+            if cc.min() >= -1e-9 * abs(best):
+                rows.append(idx % N)
+                cols.append(np.full(n, r))
+                vals.append(np.where(idx < N, 1.0, -1.0) * cc * lam)
+                done = True
+                break
+        if not done:
+            got = _absconv_coeffs(V.T, x)
+            if got is not None:
+                rows.append(np.arange(N))
+                cols.append(np.full(N, r))
+                vals.append(lam * got[1])
+    R, Cc, W = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
     coeffs = []
-    for i in range(m):
-        C = sp.lil_matrix((N, N))
-        for j in range(N):
-            x, done = X[j, i], False
-            vals = F @ x
-            top = float(vals.max())
-            for k in np.flatnonzero(vals >= top - 1e-9 * abs(top)):
-                idx = hull.simplices[k]
-                try:
-                    c = np.linalg.solve(pts[idx].T, x)
-                except np.linalg.LinAlgError:
-                    continue
-                if c.min() >= -1e-9 * abs(top):
-                    for q, pt in enumerate(idx):
-                        C[pt % N, j] += (1.0 if pt < N else -1.0) * c[q] * lam
-                    done = True
-                    break
-            if not done:
-                got = _absconv_coeffs(V.T, x)
-                if got is not None:
-                    C[:, j] = (lam * got[1])[:, None]
-        coeffs.append(C.tocsc())
+    for i in range(m):  # column r = i N + j belongs to matrix i, vertex j
+        sel = (Cc >= i * N) & (Cc < (i + 1) * N)
+        coeffs.append(sp.csc_matrix((W[sel], (R[sel], Cc[sel] - i * N)), shape=(N, N)))
     _, _, piv = qr(V.T, pivoting=True, mode="economic")
     return PolytopeNorm(V=read_only(V.T.copy(), dtype=None), coefficients=tuple(coeffs),
                         basis=tuple(int(p) for p in sorted(piv[:n])), candidate=seq)
@@ -410,11 +461,15 @@ def hull_polytope(
 ) -> tuple[PolytopeNorm | None, tuple[int, ...] | None]:
     """Grow the invariant polytope of the candidate ``seq`` as a convex hull (``n ≤ 4``).
 
-    Level ``k`` adds the images ``A_i v / ρ(Π)^{1/p}`` of the vertices added at level ``k − 1``
-    that fall outside the hull (only the hull's vertices have images). Every ``check_every`` levels
-    the suffixes of the words of the 20 largest vertices are tested as periodic products. An
-    image counts as inside when it is outside by at most ``slack`` (relative); the
-    certificate's bound then exceeds ``ρ(Π)^{1/p}`` by about that much.
+    Level ``k`` adds the images ``A_i v / ρ(Π)^{1/p}`` of the points added at level ``k − 1``
+    that fall outside the hull. The hull is rebuilt (and the points inside it dropped) every
+    ``_HULL_EVERY`` levels; in between, images are tested against the last hull, which lies
+    inside the current one, so an image found inside is inside. Every ``check_every`` levels
+    the suffixes of the words of the 20 largest points are tested as periodic products, and
+    when one beats the candidate they are joined with it
+    (:func:`~robust_oco_cert.matrix_products.best_concatenation`). An image counts as inside
+    when it is outside by at most ``slack`` (relative); the certificate's bound then exceeds
+    ``ρ(Π)^{1/p}`` by about that much.
 
     Returns
     -------
@@ -441,45 +496,42 @@ def hull_polytope(
         X = np.einsum("aij,bj->bai", An, V).reshape(-1, n)
         words = words + [w + (i,) for w in words for i in range(A.shape[0])]
         V = np.vstack([V, X])
-    try:
-        hull = _hull(V, _QHULL_GROWTH)
-    except QhullError:  # the orbit spans a subspace only
-        return None, None
-    keep = np.unique(hull.vertices % len(V))
-    V, words = V[keep], [words[k] for k in keep]
-    frontier = np.arange(len(V))
-    for level in range(1, max_levels + 1):
-        F = hull.equations[:, :-1] / -hull.equations[:, -1:]
+    imaged = np.zeros(len(V), dtype=bool)
+    for level in range(max_levels + 1):
+        if level % _HULL_EVERY == 0:  # rebuild the hull and drop the points inside it
+            try:  # a fresh hull (Qhull's incremental mode crashed on some inputs)
+                hull = _hull(V, _QHULL_GROWTH)
+            except QhullError:  # the orbit spans a subspace only
+                return None, None
+            keep = np.unique(hull.vertices % len(V))
+            V, imaged, words = V[keep], imaged[keep], [words[k] for k in keep]
+            if len(V) > max_vertices:
+                return None, None
+            F = hull.equations[:, :-1] / -hull.equations[:, -1:]
+        if level and level % check_every == 0:
+            best, pool = math.log1p(_BETTER), [seq]
+            for q in np.argsort(-np.linalg.norm(V, axis=1))[:20]:
+                r, w = _best_suffix(An, words[q])
+                if w:
+                    pool.append(primitive(w))
+                best = max(best, r)
+            if best > math.log1p(_BETTER):
+                return None, best_concatenation(An, pool)[1]
+        frontier = np.flatnonzero(~imaged)
         if F.shape[0] * frontier.size * A.shape[0] > _HULL_WORK:
             return None, None
         X = np.einsum("aij,bj->bai", An, V[frontier])
-        out = _facet_values(X.reshape(-1, n), F).reshape(X.shape[:2]) > 1.0 + slack
-        a, i = np.nonzero(out)
-        if a.size == 0:
+        a, i = np.nonzero(_facet_values(X.reshape(-1, n), F).reshape(X.shape[:2]) > 1.0 + slack)
+        imaged[:] = True
+        if a.size == 0:  # closed: every point's images lie in the hull
             try:
-                return _hull_certificate(A, lam, V, seq), None
+                hull = _hull(V, _QHULL_GROWTH)
+                return _hull_certificate(A, lam, V[np.unique(hull.vertices % len(V))], seq), None
             except QhullError:
                 return None, None
-        if len(V) + a.size > max_vertices:
-            return None, None
-        n0 = len(V)
         V = np.vstack([V, X[a, i]])
+        imaged = np.concatenate([imaged, np.zeros(a.size, dtype=bool)])
         words += [words[frontier[q]] + (int(j),) for q, j in zip(a, i, strict=True)]
-        try:  # a fresh hull per level (Qhull's incremental mode crashed on some inputs)
-            hull = _hull(V, _QHULL_GROWTH)
-        except QhullError:
-            return None, None
-        keep = np.unique(hull.vertices % len(V))  # the pruned set has the same hull
-        frontier = np.flatnonzero(keep >= n0)
-        V, words = V[keep], [words[k] for k in keep]
-        if level % check_every == 0:
-            best, better = math.log1p(_BETTER), None
-            for q in np.argsort(-np.linalg.norm(V, axis=1))[:20]:
-                r, w = _best_suffix(An, words[q])
-                if r > best:
-                    best, better = r, primitive(w)
-            if better is not None:
-                return None, better
     return None, None
 
 

@@ -1,12 +1,14 @@
 """Products of a finite set of matrices, and the search for the largest growth rate.
 
 :func:`product` and :func:`product_rate` evaluate one product and its growth rate
-``ρ(Π)^{1/k}`` (without overflow, :class:`RunningProduct`); :func:`products_with_error` forms
-all products of one length with an entrywise bound on their rounding error, for the certificates
-of :mod:`~robust_oco_cert.extremal_norms`; :func:`best_products` is the branch-and-bound
-search for a spectrum-maximising product, the lower bound of
-:func:`~robust_oco_cert.joint_spectral_radius.jsr`
-(G. Gripenberg, "Computing the joint spectral radius", Linear Algebra Appl. 234, 1996);
+``ρ(Π)^{1/k}`` (rescaled: no overflow), :class:`RunningProduct` a batch of them;
+:func:`products_with_error` forms all products of one length with an entrywise bound on their
+rounding error, for the certificates of :mod:`~robust_oco_cert.extremal_norms`;
+:func:`best_products` is the branch-and-bound search for a spectrum-maximising product, the
+lower bound of :func:`~robust_oco_cert.joint_spectral_radius.jsr` (G. Gripenberg, "Computing
+the joint spectral radius", Linear Algebra Appl. 234, 1996), and
+:func:`best_concatenation` improves found products by joining them (the long periods of
+lightly damped loops are concatenations of shorter good ones, as mediants in a Farey tree);
 :func:`proven_rate` is a *proven* lower bound on ``ρ(Π)^{1/k}``, which is what makes a
 diverging witness a proof rather than a floating-point observation.
 
@@ -34,7 +36,8 @@ from ._validation import as_finite_array
 from .exceptions import DimensionError, InputError
 from .rounding import UNIT_ROUNDOFF, gamma_n
 
-__all__ = ["WITNESS_MARGIN", "as_family", "best_products", "check_sequence", "primitive",
+__all__ = ["WITNESS_MARGIN", "as_family", "best_concatenation", "best_products",
+           "canonical_rotation", "check_sequence", "primitive",
            "product", "product_rate", "products_with_error", "proven_rate", "RunningProduct"]
 
 #: Margin by which ``ρ(Π)^{1/k}`` must exceed 1 before a product is called diverging (covers
@@ -43,6 +46,9 @@ WITNESS_MARGIN = 1e-10
 #: Products evaluated by the lower-bound search (total budget) and kept per level.
 _SEARCH_BUDGET = 200_000
 _SEARCH_KEEP = 2_000
+#: Rotation pairs formed for one join at most, and for one call of the join search.
+_JOIN_PAIRS = 12_000
+_JOIN_BUDGET = 50_000
 
 
 def as_family(matrices: Any) -> np.ndarray:
@@ -98,10 +104,20 @@ def product_rate(matrices: Any, sequence: Sequence[int]) -> float:
     """
     A = as_family(matrices)
     seq = check_sequence(sequence, A.shape[0])
-    acc = RunningProduct(A.shape[1])
-    for s in seq:
-        acc.push(A[s][None])
-    return math.exp(float(acc.log_rate()[0]))
+    # factors scaled to infinity-norm <= 1: the product cannot overflow between rescalings
+    c = float(np.abs(A).sum(axis=2).max())
+    if not c > 0:
+        return 0.0
+    An, P, log_s = A / c, np.eye(A.shape[1]), 0.0
+    for k, s in enumerate(seq):
+        P = An[s] @ P
+        if k % 8 == 7 or k == len(seq) - 1:
+            top = float(np.abs(P).max())
+            if top == 0.0:
+                return 0.0
+            P, log_s = P / top, log_s + math.log(top)
+    rho = float(np.abs(np.linalg.eigvals(P)).max())
+    return c * math.exp((math.log(rho) + log_s) / len(seq)) if rho > 0 else 0.0
 
 
 class RunningProduct:
@@ -252,6 +268,111 @@ def best_products(
             best, best_seq = float(rate[i]), tuple(int(c) for c in codes[i])
     seq = primitive(best_seq)
     return product_rate(matrices, seq), seq
+
+
+def canonical_rotation(seq: tuple[int, ...]) -> tuple[int, ...]:
+    """Return the smallest cyclic rotation of ``seq`` (one name per periodic sequence)."""
+    return min(seq[k:] + seq[:k] for k in range(len(seq))) if seq else seq
+
+
+def _rotation_products(A: np.ndarray, seq: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Products of every rotation ``seq[k:] + seq[:k]`` as ``R_k exp(s_k)``, ``max |R_k| = 1``."""
+    n, L = A.shape[1], len(seq)
+    pre, suf = np.empty((L, n, n)), np.empty((L + 1, n, n))
+    a, b = np.zeros(L), np.zeros(L + 1)
+    P, suf[L] = np.eye(n), np.eye(n)
+    log_p = 0.0
+    for k, s in enumerate(seq):  # pre[k] exp(a_k) = A_{s_{k-1}} ... A_{s_0}
+        pre[k], a[k] = P, log_p
+        P = A[s] @ P
+        top = max(float(np.abs(P).max()), 1e-300)
+        P, log_p = P / top, log_p + math.log(top)
+    for k in range(L - 1, -1, -1):  # suf[k] exp(b_k) = A_{s_{L-1}} ... A_{s_k}
+        S = suf[k + 1] @ A[seq[k]]
+        top = max(float(np.abs(S).max()), 1e-300)
+        suf[k], b[k] = S / top, b[k + 1] + math.log(top)
+    R = pre @ suf[:L]
+    top = np.maximum(np.abs(R).max(axis=(1, 2)), 1e-300)
+    return R / top[:, None, None], a + b[:L] + np.log(top)
+
+
+def best_concatenation(
+    matrices: Any, sequences: Sequence[Sequence[int]], *, top: int = 6, max_length: int = 1000,
+    budget: int = _JOIN_BUDGET,
+) -> tuple[float, tuple[int, ...]]:
+    """Largest ``ρ(Π)^{1/k}`` found over the given sequences and concatenations of them.
+
+    The ``top`` best distinct periodic sequences are joined in pairs, every rotation of one
+    against every rotation of the other (``uv`` with ``u``, ``v`` rotated), and the best join
+    enters the pool; this repeats until no join beats the best sequence, or ``budget``
+    rotation pairs were formed (joins of more than 12 000 pairs are skipped). A *found*
+    product, as :func:`best_products`: the rate returned is a lower bound on the JSR.
+
+    Parameters
+    ----------
+    matrices : array_like, shape (m, n, n)
+        The family.
+    sequences : sequence of sequences of int
+        Starting periodic sequences (at least one).
+    top : int, optional
+        How many of the best sequences are joined in pairs per round.
+    max_length : int, optional
+        Longest join formed.
+    budget : int, optional
+        Rotation pairs formed at most.
+
+    Returns
+    -------
+    rate : float
+        ``ρ(Π)^{1/k}`` of the best product.
+    sequence : tuple of int
+        Its primitive index sequence.
+
+    Examples
+    --------
+    >>> A = [[[1.0, 1.0], [0.0, 1.0]], [[1.0, 0.0], [1.0, 1.0]]]
+    >>> rate, seq = best_concatenation(A, [(0,), (1,)])
+    >>> round(rate, 10), sorted(seq)
+    (1.6180339887, [0, 1])
+    """
+    A = as_family(matrices)
+    n = A.shape[1]
+    pool: dict[tuple[int, ...], float] = {}
+    for seq in sequences:
+        w = canonical_rotation(primitive(check_sequence(seq, A.shape[0])))
+        pool[w] = product_rate(A, w)
+    if not pool:
+        raise InputError("sequences must contain at least one sequence")
+    tried: set[tuple[tuple[int, ...], tuple[int, ...]]] = set()
+    rotations: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
+    improved, used = True, 0
+    while improved:
+        improved = False
+        ranked = sorted(pool, key=lambda w: -pool[w])[:top]
+        best = pool[ranked[0]]
+        for i, u in enumerate(ranked):
+            for v in ranked[i + 1:]:
+                pairs = len(u) * len(v)
+                if ((u, v) in tried or len(u) + len(v) > max_length or pairs > _JOIN_PAIRS
+                        or used + pairs > budget):
+                    continue
+                tried.add((u, v))
+                used += pairs
+                for w in (u, v):
+                    if w not in rotations:
+                        rotations[w] = _rotation_products(A, w)
+                (Ru, su), (Rv, sv) = rotations[u], rotations[v]
+                P = np.einsum("lij,kjm->klim", Rv, Ru).reshape(-1, n, n)
+                with np.errstate(divide="ignore"):
+                    log_rho = np.log(np.abs(np.linalg.eigvals(P)).max(axis=1))
+                q = int(np.argmax(log_rho + (su[:, None] + sv[None, :]).ravel()))
+                k, j = divmod(q, len(v))
+                w = canonical_rotation(primitive(u[k:] + u[:k] + v[j:] + v[:j]))
+                if w not in pool:
+                    pool[w] = product_rate(A, w)
+                    improved = improved or pool[w] > best
+    w = max(pool, key=lambda s: pool[s])
+    return pool[w], w
 
 
 # --------------------------------------------------------------------------------------------
