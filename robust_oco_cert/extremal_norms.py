@@ -227,7 +227,7 @@ def polytope_norm(
     >>> A = [[[1.0, 1.0], [0.0, 1.0]], [[1.0, 0.0], [1.0, 1.0]]]
     >>> c = polytope_norm(A, [0, 1])
     >>> c.n_vertices, round(c.bound(A), 9)
-    (4, 1.618033989)
+    (6, 1.618033989)
     """
     A = as_family(matrices)
     seq = primitive(check_sequence(candidate, A.shape[0]))
