@@ -849,7 +849,7 @@ def stability_boundary(
             else f"quadratic (products of length {cert.length})")
     reason = f"JSR < 1 at beta by a verified {kind} norm (bound {up:.12g})"
     width = b_up / beta - 1.0 if beta > 0 and found is not None else math.inf
-    if rtol is not None and not width <= rtol:
+    if rtol is not None and not width <= rtol * (1.0 + 1e-9):  # beta = hi / (1 + rtol), rounded
         raise NumericalError(
             f"the bracket [{beta:.10g}, {b_up:.10g}] has relative width {width:.3g} > rtol = "
             f"{rtol:g}; use rtol=None for the best certified bracket"

@@ -120,6 +120,17 @@ def test_paper_output_bracket(output_boundary: StabilityBoundary) -> None:
     assert b.constant.spectral_radius >= 1.0
 
 
+def test_paper_scaled_bracket_with_explicit_rtol() -> None:
+    # the period-137 witness is a join of the periods 56 and 81 (docs/boundary.md); an explicit
+    # rtol equal to the width the call aims at is met, not rejected for rounding
+    ex = lai_seiler("scaled")
+    b = stability_boundary((ex.A, ex.B), ex.K, ex.Delta, rtol=1e-5, n_constant=0)
+    assert b.verify() and b.width <= 1e-5 * (1 + 1e-9)
+    assert b.witness_period == 137
+    assert b.beta_upper == pytest.approx(0.55283029, rel=1e-7)
+    assert type(b.certificate).__name__ == "PolytopeNorm"
+
+
 def test_result_interface(output_boundary: StabilityBoundary) -> None:
     b = output_boundary
     d = b.to_dict()
