@@ -10,8 +10,8 @@ For each plant one cold call (the boundary is not cached) is timed; printed are 
 the witness period, the time, how far the proven witness end lies above the floating-point
 crossing ``ρ(Π(β)) = 1`` of the same sequence, and the ratios to the targets (width <= 1e-3
 in <= 10 s for the paper example, <= 1e-2 in <= 60 s for the two-mass-spring plant). The
-anchor is the target: ratio = measured / target, <= 1 meets it. ``uptime`` load is printed:
-the machine is shared.
+anchor is the target: ratio = measured / target, <= 1 meets it; the script exits 1 when a
+plant misses its target. ``uptime`` load is printed: the machine is shared.
 
 Run from the repository root: ``python benchmarks/bench_jsr.py [--plants output scaled tms]
 [--json out.json]``.
@@ -96,6 +96,11 @@ def main() -> None:
     print(f"load average after: {os.getloadavg()}")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
+    missed = [r["plant"] for r in rows
+              if not (r["width_ratio"] <= 1 and r["time_ratio"] <= 1 and r["verified"])]
+    if missed:
+        print(f"target missed: {', '.join(missed)}")
+        sys.exit(1)
 
 
 if __name__ == "__main__":

@@ -118,9 +118,11 @@ def check_nonnegative(value: Any, name: str, *, allow_inf: bool = False) -> floa
 
 def check_positive(value: Any, name: str, *, allow_inf: bool = False) -> float:
     """Return ``value`` as a float, raising unless it is ``> 0`` (and finite unless allowed)."""
-    out = check_nonnegative(value, name, allow_inf=allow_inf)
-    if out == 0:
-        raise InputError(f"{name} must be positive; found 0")
+    out = _as_real(value, name)
+    if not out > 0:
+        raise InputError(f"{name} must be positive; found {out!r}")
+    if math.isinf(out) and not allow_inf:
+        raise InputError(f"{name} must be finite; found inf")
     return out
 
 

@@ -14,17 +14,19 @@ each row of ``M`` lies in an ℓ1 ball, so its vertices are the gains whose ever
 ``±β e_j``. The image of the polytope under ``Φ`` is the convex hull of the vertex matrices, and
 ``JSR(conv Σ) = JSR(Σ)``, so the loop is stable for *every* admissible gain sequence if and only
 if ``JSR{Φ(V) : V a vertex} < 1``. The joint spectral radius is non-decreasing in ``β`` (the
-polytope grows and contains ``M = 0``), so the boundary is found by bisection.
+polytope grows and contains ``M = 0``), so the boundary is a single ``β``, bracketed below.
 
 :func:`stability_boundary` returns the bracket ``[β, β_upper]``:
 
 * ``β`` is **certified**: a verified extremal norm
-  (:mod:`robust_oco_cert.joint_spectral_radius`) in which every vertex matrix contracts. For
+  (:mod:`robust_oco_cert.extremal_norms`) in which every vertex matrix contracts. For
   loops of up to 4 states and 8 vertex matrices it is the invariant polytope of the witness's
   product (:func:`robust_oco_cert.extremal_norms.hull_polytope`) at ``β_upper / (1 + rtol)``;
   when the polytope keeps growing instead, its vertices' words contain a product of a larger
   rate, whose crossing lowers ``β_upper``, and the search restarts from it. Otherwise, and when no
   polytope closes, quadratic norms on lifted products, bisected;
+* the witness is found by branch and bound, greedy cycles and joins of the sequences found
+  (:func:`robust_oco_cert.matrix_products.best_concatenation`), repeated at each lower crossing;
 * ``β_upper`` has a **witness**: a periodic vertex sequence whose one-period product has spectral
   radius ``> 1 + 1e-10`` at ``β_upper``, proven for the exact product of the stored vertex
   matrices (:func:`robust_oco_cert.matrix_products.proven_rate`; the margin covers the
@@ -47,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from ._json import json_float
 from ._validation import check_count, check_positive, read_only
 from .adversaries import affine_error, window_realization
 from .exceptions import InputError, NumericalError
@@ -242,6 +245,15 @@ def switched_loop(
 # --------------------------------------------------------------------------------------------
 # results
 # --------------------------------------------------------------------------------------------
+def _directed(x: float, digits: int, *, up: bool) -> str:
+    """``x`` to ``digits`` significant digits, rounded up or down (not to nearest)."""
+    if not math.isfinite(x) or x == 0.0:
+        return f"{x:.{digits}g}"
+    q = 10.0 ** (math.floor(math.log10(abs(x))) - digits + 1)
+    v = (math.ceil if up else math.floor)(x / q) * q
+    return f"{v:.{digits}g}"
+
+
 @dataclass(frozen=True, eq=False)
 class ConstantGainSearch:
     """A constant gain ``M`` found to destabilise the loop (search result, not a proof).
@@ -298,7 +310,7 @@ class StabilityBoundary:
     loop : SwitchedLoop
         The loop.
     certificate : PolytopeNorm or QuadraticNorm
-        Extremal-norm certificate at ``beta`` (:mod:`robust_oco_cert.joint_spectral_radius`).
+        Extremal-norm certificate at ``beta`` (:mod:`robust_oco_cert.extremal_norms`).
     jsr_upper : float
         Its verified bound on the JSR of the vertex set at ``beta`` (``< 1``).
     witness : tuple of int
@@ -308,7 +320,8 @@ class StabilityBoundary:
         (:meth:`SwitchedLoop.proven_rate`).
     growth : ndarray, shape (T,)
         ``log10 ‖x_t‖`` of the true loop driven by the witness sequence repeated at
-        ``growth_beta`` from a unit impulse of ``d`` (empty without a witness).
+        ``growth_beta`` from a unit impulse of ``d`` (empty without a witness; ``-inf`` at
+        ``t = 0``, where ``x_0 = 0``).
     growth_beta : float
         ``beta_upper (1 + 0.05)``: at ``beta_upper`` itself the growth rate exceeds zero by
         less than the width of the bracket and is invisible in a short simulation.
@@ -369,11 +382,13 @@ class StabilityBoundary:
         return bool(ok)
 
     def __repr__(self) -> str:
+        # each figure rounded in the direction that keeps its claim true
         return (
-            f"StabilityBoundary(beta={self.beta:.8g} (certified, JSR <= {self.jsr_upper:.9g}),"
-            f" beta_upper={self.beta_upper:.8g} (witness period {self.witness_period}, "
-            f"rate {self.witness_rate:.12g}), width={self.width:.2e}, constant gains: "
-            f"destabilising M found at {self.constant.beta:.6g})"
+            f"StabilityBoundary(beta={_directed(self.beta, 8, up=False)} (certified, JSR <= "
+            f"{_directed(self.jsr_upper, 9, up=True)}), beta_upper="
+            f"{_directed(self.beta_upper, 8, up=True)} (witness period {self.witness_period}, "
+            f"rate >= {_directed(self.witness_rate, 12, up=False)}), width={self.width:.2e}, "
+            f"constant gains: destabilising M found at {self.constant.beta:.6g})"
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -385,7 +400,8 @@ class StabilityBoundary:
             "growth_beta": self.growth_beta,
             "witness": list(self.witness), "witness_rate": self.witness_rate,
             "witness_gains": self.witness_gains.tolist(),
-            "growth_log10": self.growth.tolist(), "constant": self.constant.to_dict(),
+            "growth_log10": [json_float(g) for g in self.growth],
+            "constant": self.constant.to_dict(),
         }
 
     def plot(self, ax: Any = None) -> Any:
@@ -394,7 +410,9 @@ class StabilityBoundary:
 
         if ax is None:
             _, ax = plt.subplots()
-        ax.plot(self.growth, lw=1)
+        t = np.arange(self.growth.size)
+        shown = np.isfinite(self.growth)  # x_0 = 0: log10 is -inf
+        ax.plot(t[shown], self.growth[shown], lw=1)
         ax.set_xlabel("t")
         ax.set_ylabel("log10 ‖x_t‖")
         ax.set_title(f"witness of period {self.witness_period} at β = {self.growth_beta:.6g}")
@@ -713,14 +731,16 @@ def _simulate_witness(loop: SwitchedLoop, gains: np.ndarray, T: int) -> np.ndarr
     """``log10 ‖x_t‖`` under the periodic ``gains`` from a unit impulse of ``d`` in the loop.
 
     The impulse enters through the plant input, i.e. the ``d`` column of the baseline loop,
-    which equals the ``u^{oco}`` column ``B_z`` (``p = u + d``).
+    which equals the ``u^{oco}`` column ``B_z`` (``p = u + d``); ``x_0 = 0``, so the first
+    entry is ``-inf``.
     """
     z = loop.Bz[:, 0].copy()
     out = np.empty(T)
     log_scale = 0.0
     nx = loop.Cz.shape[0] // loop.H
     for t in range(T):
-        out[t] = log_scale + math.log10(max(float(np.linalg.norm(z[:nx])), 1e-300))
+        x = float(np.linalg.norm(z[:nx]))
+        out[t] = log_scale + math.log10(x) if x > 0 else -math.inf
         z = loop.matrix(gains[t % len(gains)]) @ z
         s = float(np.linalg.norm(z))
         if s > 0:
@@ -821,15 +841,19 @@ def stability_boundary(
         lift = max(1, int(math.floor(math.log(16) / math.log(loop.n_vertices))))
     lift = check_count(lift, "lift", minimum=1, maximum=8)
     got: tuple[PolytopeNorm | QuadraticNorm, float] | None = None
+    aim = want
     if seq is not None and loop.nz <= HULL_MAX_DIM and loop.n_vertices <= HULL_MAX_MATRICES:
-        b_up, seq, got = _polytope_search(loop, b_up, seq, want, max_vertices)
+        b_up, seq, got = _polytope_search(loop, b_up, seq, aim, max_vertices)
+        if got is None and aim < DEFAULT_RTOL:  # too tight to close: the default aim
+            aim = DEFAULT_RTOL
+            b_up, seq, got = _polytope_search(loop, b_up, seq, aim, max_vertices)
         hi = b_up
     if seq is not None:
         rate = loop.proven_rate(b_up, seq)
     if got is None:
-        got = _certify(loop, hi / (1.0 + want), lift)
+        got = _certify(loop, hi / (1.0 + aim), lift)
     if got is not None:
-        beta, (cert, up) = hi / (1.0 + want), got
+        beta, (cert, up) = hi / (1.0 + aim), got
     else:  # bisection between beta = 0 (the stable baseline loop) and the witness
         base = _certify(loop, 0.0, 1)
         if base is None:
@@ -851,7 +875,8 @@ def stability_boundary(
     width = b_up / beta - 1.0 if beta > 0 and found is not None else math.inf
     if rtol is not None and not width <= rtol * (1.0 + 1e-9):  # beta = hi / (1 + rtol), rounded
         raise NumericalError(
-            f"the bracket [{beta:.10g}, {b_up:.10g}] has relative width {width:.3g} > rtol = "
+            f"the bracket [{_directed(beta, 10, up=False)}, {_directed(b_up, 10, up=True)}] has "
+            f"relative width {width:.3g} > rtol = "
             f"{rtol:g}; use rtol=None for the best certified bracket"
         )
     hint = b_up if found is not None else max(beta, 1.0)

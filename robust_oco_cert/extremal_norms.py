@@ -230,7 +230,7 @@ def polytope_norm(
     (6, 1.618033989)
     """
     A = as_family(matrices)
-    seq = primitive(check_sequence(candidate, A.shape[0]))
+    seq = primitive(check_sequence(candidate, A.shape[0], "candidate"))
     max_vertices = check_count(max_vertices, "max_vertices", minimum=1, maximum=10**5)
     return invariant_polytope(A, seq, max_vertices)
 
@@ -463,7 +463,7 @@ def hull_polytope(
 
     Level ``k`` adds the images ``A_i v / ρ(Π)^{1/p}`` of the points added at level ``k − 1``
     that fall outside the hull. The hull is rebuilt (and the points inside it dropped) every
-    ``_HULL_EVERY`` levels; in between, images are tested against the last hull, which lies
+    five levels; in between, images are tested against the last hull, which lies
     inside the current one, so an image found inside is inside. Every ``check_every`` levels
     the suffixes of the words of the 20 largest points are tested as periodic products, and
     when one beats the candidate they are joined with it

@@ -10,8 +10,9 @@ For ``Σ = {A_1, …, A_m}`` the joint spectral radius is
 
 * **lower bound** — a branch-and-bound search over products in the spirit of Gripenberg [2]_:
   products are extended level by level, a branch is kept while the norm of its product still
-  exceeds the lower bound, and the
-  largest ``ρ(Π)^{1/k}`` seen is the bound, with the product and its index sequence;
+  exceeds the lower bound, and the best product found is then joined with the single matrices
+  (:func:`~robust_oco_cert.matrix_products.best_concatenation`); the largest ``ρ(Π)^{1/k}``
+  seen is the bound, with the product and its index sequence;
 * **upper bound** — an extremal-norm certificate that is re-checked without trusting any solver:
 
   - :class:`PolytopeNorm` — the invariant-polytope algorithm of Guglielmi and Protasov [3]_:
@@ -69,6 +70,7 @@ from .matrix_products import (
     WITNESS_MARGIN,
     RunningProduct,
     as_family,
+    best_concatenation,
     best_products,
     check_sequence,
     primitive,
@@ -97,6 +99,8 @@ METHODS: tuple[str, ...] = ("auto", "polytope", "quadratic")
 _MAX_LIFTED = 64
 #: Candidates the invariant-polytope algorithm tries (each failure gives a better one).
 _MAX_CANDIDATES = 20
+#: Single matrices joined with the best product of the search (at most this many).
+_JOIN_SINGLES = 64
 
 
 @dataclass(frozen=True, eq=False)
@@ -252,8 +256,10 @@ def jsr(
         raise InputError(f"lift = {lift} gives {m}^{lift} products; at most "
                          f"{10 * _MAX_LIFTED} are accepted")
     lower, seq = best_products(A, max_length=max_length)
+    # joins of the best product with the single matrices can beat every product searched
+    lower, seq = best_concatenation(A, [seq, *((i,) for i in range(min(m, _JOIN_SINGLES)))])
     if candidate is not None:
-        cand = primitive(check_sequence(candidate, m))
+        cand = primitive(check_sequence(candidate, m, "candidate"))
         rc = product_rate(A, cand)
         if rc >= lower * (1 - 1e-12):
             lower, seq = rc, cand

@@ -77,7 +77,7 @@ def _combine_dt(first: float | bool, second: float | bool, what: str) -> float |
         return second
     if isinstance(second, bool) or first == second:
         return first
-    raise InputError(f"{what}: sampling times differ ({first!r} vs {second!r})")
+    raise InputError(f"{what} have different sampling times (dt={first!r} and dt={second!r})")
 
 
 def _slices(sizes: tuple[int, ...], names: tuple[str, ...]) -> dict[str, slice]:
@@ -329,6 +329,7 @@ def build_lft(plant: Any, K: Any, *, estimator: Estimator | None = None) -> Inte
     E.check_dimensions(nx, nu)
     base = as_baseline(K, nx=nx, nu=nu)
     S = base.system
+    dt = _combine_dt(G.dt, S.dt, "the plant and K")
     AK, BK, CK, DK = S.A, S.B, S.C, S.D
     ne, nk = E.nstates, S.nstates
 
@@ -351,7 +352,7 @@ def build_lft(plant: Any, K: Any, *, estimator: Estimator | None = None) -> Inte
             [np.eye(nx), Z((nx, nx + nk))],
         ])
         Dp = np.block([[Z((nu, nu)), np.eye(nu), np.eye(nu)], [Z((2 * nx, 3 * nu))]])
-        P = DiscreteSystem(Ap, Bp, Cp, Dp, S.dt)
+        P = DiscreteSystem(Ap, Bp, Cp, Dp, dt)
         return Interconnection(P=P, A=read_only(A_), B=read_only(B_), estimator=E, baseline=base)
     Ap = np.block([
         [A_ - B_ @ DK, Z((nx, ne)), -B_ @ CK],
@@ -373,7 +374,7 @@ def build_lft(plant: Any, K: Any, *, estimator: Estimator | None = None) -> Inte
         [Z((nx, nu)), E.De2, Z((nx, nu))],
         [Z((nx, nu)), Z((nx, nu)), Z((nx, nu))],
     ])
-    P = DiscreteSystem(Ap, Bp, Cp, Dp, S.dt)
+    P = DiscreteSystem(Ap, Bp, Cp, Dp, dt)
     return Interconnection(P=P, A=read_only(A_), B=read_only(B_), estimator=E, baseline=base)
 
 
@@ -426,7 +427,8 @@ def _close_upper(
     B_cl = np.vstack([Bw + Bq @ Qw, Bd @ Pw])
     C_cl = np.vstack([np.hstack([Cy + Dyq @ Qx, Dyq @ Qd]), np.hstack([Px, Pd])])
     D_cl = np.vstack([Dyw + Dyq @ Qw, Pw])
-    return DiscreteSystem(A_cl, B_cl, C_cl, D_cl, _combine_dt(P.dt, Delta.dt, "Delta and P"))
+    dt = _combine_dt(P.dt, Delta.dt, "the plant and the uncertainty")
+    return DiscreteSystem(A_cl, B_cl, C_cl, D_cl, dt)
 
 
 @dataclass(frozen=True, eq=False)

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_finite_array
+from ._validation import as_finite_array, check_count
 from .exceptions import DimensionError, InputError
 from .rounding import UNIT_ROUNDOFF, gamma_n
 
@@ -53,8 +53,15 @@ _JOIN_BUDGET = 50_000
 
 def as_family(matrices: Any) -> np.ndarray:
     """Return ``matrices`` as a read-only ``(m, n, n)`` float array (checked)."""
-    arr = as_finite_array(list(matrices) if not isinstance(matrices, np.ndarray)
-                          else matrices, "matrices")
+    if not isinstance(matrices, np.ndarray):
+        if isinstance(matrices, str | bytes) or not hasattr(matrices, "__iter__"):
+            raise DimensionError("matrices must be a non-empty sequence of square matrices of "
+                                 f"one size (shape (m, n, n)); found {matrices!r}")
+        matrices = list(matrices)
+        shapes = {np.shape(M) for M in matrices}
+        if len(shapes) > 1:
+            raise DimensionError(f"matrices must all have one size; found shapes {sorted(shapes)}")
+    arr = as_finite_array(matrices, "matrices")
     if arr.ndim == 2:
         arr = arr[None]
     if arr.ndim != 3 or arr.shape[0] == 0 or arr.shape[1] != arr.shape[2] or arr.shape[1] == 0:
@@ -167,15 +174,15 @@ class RunningProduct:
         return np.where(np.isneginf(self.log_scale) | (rho == 0.0), -np.inf, out)
 
 
-def check_sequence(sequence: Sequence[int], m: int) -> tuple[int, ...]:
-    """Return ``sequence`` as a tuple of indices into ``m`` matrices (checked)."""
+def check_sequence(sequence: Sequence[int], m: int, name: str = "sequence") -> tuple[int, ...]:
+    """Return ``sequence`` (the argument ``name``) as a tuple of indices into ``m`` matrices."""
     try:
         seq = tuple(int(s) for s in sequence)
     except (TypeError, ValueError) as exc:
-        raise InputError(f"sequence must be a sequence of integers; found {sequence!r}") from exc
+        raise InputError(f"{name} must be a sequence of integers; found {sequence!r}") from exc
     if not seq or min(seq) < 0 or max(seq) >= m:
         raise InputError(
-            f"sequence must be a non-empty sequence of indices in [0, {m - 1}]; found {seq!r}"
+            f"{name} must be a non-empty sequence of indices in [0, {m - 1}]; found {seq!r}"
         )
     return seq
 
@@ -336,10 +343,13 @@ def best_concatenation(
     (1.6180339887, [0, 1])
     """
     A = as_family(matrices)
+    top = check_count(top, "top", minimum=1)
+    max_length = check_count(max_length, "max_length", minimum=1)
+    budget = check_count(budget, "budget", minimum=0)
     n = A.shape[1]
     pool: dict[tuple[int, ...], float] = {}
     for seq in sequences:
-        w = canonical_rotation(primitive(check_sequence(seq, A.shape[0])))
+        w = canonical_rotation(primitive(check_sequence(seq, A.shape[0], "sequences[i]")))
         pool[w] = product_rate(A, w)
     if not pool:
         raise InputError("sequences must contain at least one sequence")

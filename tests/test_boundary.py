@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import re
+
 import numpy as np
 import pytest
 
@@ -136,6 +139,11 @@ def test_result_interface(output_boundary: StabilityBoundary) -> None:
     d = b.to_dict()
     assert d["norm"] == "linf" and d["constant"]["proven"] is False
     assert "StabilityBoundary(beta=" in repr(b)
+    # the printed ends are rounded outwards: the certified one down, the witnessed one up
+    shown = re.search(r"beta=([0-9.]+) .*beta_upper=([0-9.]+)", repr(b))
+    assert shown is not None
+    assert float(shown[1]) <= b.beta and float(shown[2]) >= b.beta_upper
+    assert json.loads(json.dumps(d))["growth_log10"][0] == "-inf"  # x_0 = 0
     import matplotlib
 
     matplotlib.use("Agg")

@@ -105,7 +105,7 @@ def test_to_dict_and_repr(fs):
     ({"dt": 0.0}, "dt must be positive"),
     ({"seed": -1}, "seed"),
     ({"input_weight": 0.0}, "input_weight must be positive"),
-    ({"state_weight": -1.0}, "state_weight must be nonnegative"),
+    ({"state_weight": -1.0}, "state_weight must be positive"),
 ])
 def test_bad_arguments_raise(kwargs, match):
     args = {"n_modes": 3, **kwargs}

@@ -29,8 +29,11 @@ from robust_oco_cert import (
     NotStabilizingError,
     UnstableSystemError,
     build_lft,
+    certify_margin,
+    lai_seiler,
     markov,
 )
+from robust_oco_cert.boundary import stability_boundary
 from robust_oco_cert.lft import (
     Baseline,
     DeltaLoop,
@@ -672,3 +675,23 @@ def test_delta_loop_repr_and_to_dict():
 
 def test_doctests():
     assert doctest.testmod(lft_module).failed == 0
+
+
+def test_sampling_times_must_agree() -> None:
+    # a plant sampled at 1 s with an uncertainty (or baseline) sampled at 0.1 s is refused,
+    # by every entry point that joins them
+    ex = lai_seiler("output")
+    G = control.ss(ex.A, ex.B, np.eye(ex.A.shape[0]), 0, dt=1)
+    D = control.tf([0.1], [1, -0.5], dt=0.1)  # the example's Delta is 0.1 / (z - 0.5)
+    with pytest.raises(InputError, match=r"plant and the uncertainty have different sampling "
+                                         r"times \(dt=1\.0 and dt=0\.1\)"):
+        closed_loop_with_delta(build_lft(G, ex.K), D)
+    with pytest.raises(InputError, match="different sampling times"):
+        certify_margin(G, ex.K, uncertainty=D)
+    with pytest.raises(InputError, match="different sampling times"):
+        stability_boundary(G, ex.K, D)
+    K = control.ss([[0.5]], [[0.0]], [[0.0]], ex.K, dt=0.1)  # the static K, sampled at 0.1 s
+    with pytest.raises(InputError, match=r"plant and K have different sampling times"):
+        build_lft(G, K)
+    # an unspecified timebase (dt=True) joins any sampling time
+    assert closed_loop_with_delta(build_lft(G, ex.K), control.tf([0.1], [1, -0.5], dt=True))

@@ -445,7 +445,7 @@ def test_unstable_or_marginal(A: list[list[float]], match: str) -> None:
     ("rtol", "exc", "match"),
     [
         (0.0, InputError, r"rtol must be positive; found 0"),
-        (-1e-3, InputError, r"rtol must be nonnegative; found -0\.001"),
+        (-1e-3, InputError, r"rtol must be positive; found -0\.001"),
         (1.0, InputError, r"rtol must be in \(0, 1\); found 1\.0"),
         (2.5, InputError, r"rtol must be in \(0, 1\); found 2\.5"),
         (float("nan"), InputError, r"rtol must be a real number; found NaN"),

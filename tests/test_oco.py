@@ -269,7 +269,7 @@ def test_properties_replace_and_to_dict():
         ({"H": 1.5}, InputError, "H must be an integer"),
         ({"H": True}, InputError, "H must be an integer"),
         ({"eta": 0.0}, InputError, "eta must be positive"),
-        ({"eta": -1.0}, InputError, "eta must be nonnegative"),
+        ({"eta": -1.0}, InputError, "eta must be positive"),
         ({"eta": float("nan")}, InputError, "eta must be a real number; found NaN"),
         ({"beta": -0.1}, InputError, "beta must be nonnegative"),
         ({"beta": float("nan")}, InputError, "beta must be a real number; found NaN"),
