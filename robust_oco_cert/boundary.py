@@ -86,8 +86,9 @@ DEFAULT_RTOL = 1e-6
 #: The quadratic norm is asked for ``max ‖Φ(V)‖_P ≤ 1 − this``.
 _QUAD_MARGIN = 1e-7
 #: Relative width at which the bisection of the certified end stops (when the first attempt,
-#: just below the witness, cannot be certified).
+#: just below the witness, cannot be certified), on single matrices and on lifted products.
 _BISECTION_RTOL = 1e-4
+_LIFTED_RTOL = 1e-3
 #: Bisection steps of the certified end at most.
 _MAX_BISECTIONS = 40
 #: Candidates the invariant-polytope search tries (each failure gives a better one).
@@ -640,10 +641,14 @@ def _find_witness(
     return hi, seq
 
 
-def _certify(loop: SwitchedLoop, beta: float, lift: int) -> tuple[QuadraticNorm, float] | None:
-    """Return a verified quadratic norm in which every vertex matrix at ``beta`` contracts."""
+def _certify(loop: SwitchedLoop, beta: float, *lengths: int
+             ) -> tuple[QuadraticNorm, float] | None:
+    """Return a verified quadratic norm in which every vertex matrix at ``beta`` contracts.
+
+    The norm is built on products of the first of ``lengths`` that gives one.
+    """
     A = loop.vertices(beta)
-    for k in dict.fromkeys((1, lift)):
+    for k in dict.fromkeys(lengths):
         q = quadratic_norm(A, 1.0 - _QUAD_MARGIN, length=k)
         if q is not None:
             up = q.bound(A)
@@ -789,8 +794,9 @@ def stability_boundary(
         certified bracket (never raises for want of precision); an explicit ``rtol`` that
         cannot be met raises :class:`~robust_oco_cert.exceptions.NumericalError`.
     lift : int, optional
-        Length of the products the quadratic norm is built on (default the largest ``k``
-        with ``(2 nw)^{nu k} ≤ 16``).
+        Length of the products the quadratic norm is built on after single matrices (default
+        the largest ``k ≤ 4`` with ``(2 nw)^{nu k} ≤ 4096``; the inequalities are imposed by
+        cutting planes).
     beta_max : float, optional
         Largest ``β`` searched for a witness.
     max_length : int, optional
@@ -838,7 +844,7 @@ def stability_boundary(
         b_up, seq = found
         hi = b_up
     if lift is None:
-        lift = max(1, int(math.floor(math.log(16) / math.log(loop.n_vertices))))
+        lift = max(1, min(4, int(math.floor(math.log(4096) / math.log(loop.n_vertices)))))
     lift = check_count(lift, "lift", minimum=1, maximum=8)
     got: tuple[PolytopeNorm | QuadraticNorm, float] | None = None
     aim = want
@@ -851,7 +857,7 @@ def stability_boundary(
     if seq is not None:
         rate = loop.proven_rate(b_up, seq)
     if got is None:
-        got = _certify(loop, hi / (1.0 + aim), lift)
+        got = _certify(loop, hi / (1.0 + aim), 1, lift)
     if got is not None:
         beta, (cert, up) = hi / (1.0 + aim), got
     else:  # bisection between beta = 0 (the stable baseline loop) and the witness
@@ -859,16 +865,20 @@ def stability_boundary(
         if base is None:
             raise NumericalError("no norm certifies beta = 0 (the baseline loop is too close "
                                  "to instability)")
-        beta, (cert, up), lo = 0.0, base, 0.0
-        for _ in range(_MAX_BISECTIONS):
-            if hi <= (1.0 + max(want, _BISECTION_RTOL)) * lo:
-                break
-            mid = 0.5 * (lo + hi) if lo > 0 else hi / 2
-            got = _certify(loop, mid, lift)
-            if got is None:
-                hi = mid
-            else:
-                lo, beta, (cert, up) = mid, mid, got
+        beta, (cert, up), lo, top = 0.0, base, 0.0, hi
+        # single matrices first, then the lifted products from where they stopped (a norm on
+        # single matrices is one on products too, so the lifted end is never lower)
+        for k, tol in ((1, _BISECTION_RTOL), (lift, _LIFTED_RTOL))[: 2 if lift > 1 else 1]:
+            hi = top
+            for _ in range(_MAX_BISECTIONS):
+                if hi <= (1.0 + max(want, tol)) * lo:
+                    break
+                mid = 0.5 * (lo + hi) if lo > 0 else hi / 2
+                got = _certify(loop, mid, k)
+                if got is None:
+                    hi = mid
+                else:
+                    lo, beta, (cert, up) = mid, mid, got
     kind = ("polytope" if isinstance(cert, PolytopeNorm)
             else f"quadratic (products of length {cert.length})")
     reason = f"JSR < 1 at beta by a verified {kind} norm (bound {up:.12g})"

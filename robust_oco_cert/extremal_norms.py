@@ -52,6 +52,11 @@ HULL_MAX_MATRICES = 8
 _BETTER = 1e-9
 #: Relative width of the bisection on ``γ`` of the quadratic norm.
 _GAMMA_RTOL = 1e-6
+#: Cutting planes of :func:`quadratic_norm`: all inequalities at once up to this many
+#: products, else start with and add this many per round, for at most this many rounds.
+_CUT_DIRECT = 64
+_CUT_STEP = 20
+_CUT_ROUNDS = 50
 
 
 # --------------------------------------------------------------------------------------------
@@ -566,11 +571,41 @@ class _QuadraticProblem:
         return np.array(self.P.value)
 
 
+def _cutting_planes(X: np.ndarray, g2: float) -> np.ndarray | None:
+    """``P`` with ``X_i' P X_i ⪯ g2 P`` for every ``i``, imposing only the violated ones.
+
+    Up to ``_CUT_DIRECT`` matrices all inequalities enter at once. Beyond, the SDP starts from
+    the ``_CUT_STEP`` matrices of largest 2-norm; each ``P`` found is checked against all of
+    them (in floating point: the certificate is verified later with rounding margins) and the
+    ``_CUT_STEP`` most violated are added, until none is. A subset that is infeasible proves
+    the whole set infeasible, so ``None`` is returned at once.
+    """
+    if len(X) <= _CUT_DIRECT:
+        return _QuadraticProblem(X).solve(g2)
+    active = np.argsort(-np.linalg.norm(X, 2, axis=(1, 2)))[:_CUT_STEP]
+    for _ in range(_CUT_ROUNDS):
+        P = _QuadraticProblem(X[active]).solve(g2)
+        if P is None:
+            return None
+        try:
+            L = np.linalg.cholesky(0.5 * (P + P.T)).T
+        except np.linalg.LinAlgError:
+            return None
+        gain2 = np.linalg.norm(L @ X @ np.linalg.inv(L), 2, axis=(1, 2)) ** 2
+        viol = np.setdiff1d(np.flatnonzero(gain2 > g2), active)
+        if not viol.size:
+            return P
+        active = np.concatenate([active, viol[np.argsort(-gain2[viol])][:_CUT_STEP]])
+    return None
+
+
 def quadratic_norm(matrices: Any, gamma: float, *, length: int = 1) -> QuadraticNorm | None:
     """Solve ``P ⪰ I, Π' P Π ⪯ γ² P`` for the products of one length (cvxpy, Clarabel).
 
-    Returns the candidate norm (check it with :meth:`QuadraticNorm.bound`: the solver's claim
-    is not trusted) or ``None`` if the solver finds no such ``P``.
+    Beyond 64 products the inequalities are imposed by cutting planes (only those the last
+    ``P`` violates are added). Returns the candidate norm (check it with
+    :meth:`QuadraticNorm.bound`: the solver's claim is not trusted) or ``None`` if the solver
+    finds no such ``P``.
 
     Examples
     --------
@@ -581,7 +616,7 @@ def quadratic_norm(matrices: Any, gamma: float, *, length: int = 1) -> Quadratic
     A = as_family(matrices)
     length = check_count(length, "length", minimum=1, maximum=16)
     X, _, _ = products_with_error(A, length)
-    P = _QuadraticProblem(X).solve(float(gamma) ** (2 * length))
+    P = _cutting_planes(X, float(gamma) ** (2 * length))
     if P is None:
         return None
     return QuadraticNorm(P=read_only(0.5 * (P + P.T), dtype=None), length=length,

@@ -154,3 +154,19 @@ def test_result_interface() -> None:
     assert "JSRBracket(lower=1.618033989" in repr(r)
     with pytest.raises(dataclasses.FrozenInstanceError):
         r.lower = 0.0  # type: ignore[misc]
+
+
+def test_quadratic_norm_by_cutting_planes_matches_the_full_sdp() -> None:
+    # 3^4 = 81 products of length 4: quadratic_norm imposes them by cutting planes, while
+    # quadratic_certificate imposes all of them at once (its bisection gives the best gamma)
+    from robust_oco_cert.extremal_norms import _CUT_DIRECT, quadratic_certificate
+    from robust_oco_cert.matrix_products import best_products
+
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((3, 3, 3)) / 3
+    assert 3**4 > _CUT_DIRECT
+    lower = best_products(A, max_length=8)[0]
+    best = quadratic_certificate(A, 4, lower).bound(A)
+    q = quadratic_norm(A, best * (1 + 1e-3), length=4)
+    assert q is not None and q.bound(A) <= best * (1 + 2e-3)
+    assert quadratic_norm(A, lower * (1 - 1e-3), length=4) is None  # below a witness: none
