@@ -101,8 +101,9 @@ _SEARCH_PRODUCTS = 4096
 #: Greedy cycle searches per candidate search, and their length.
 _GREEDY_STARTS = 2
 _GREEDY_STEPS = 3000
-#: Largest vertex set handled.
+#: Largest vertex set handled, and most products the lifted quadratic norm is built on.
 _MAX_VERTICES = 4096
+_MAX_LIFTED = 65536
 
 
 def _delta_loop(plant: Any, K: Any, uncertainty: Any, estimator: Estimator | None) -> DeltaLoop:
@@ -796,7 +797,7 @@ def stability_boundary(
     lift : int, optional
         Length of the products the quadratic norm is built on after single matrices (default
         the largest ``k ≤ 4`` with ``(2 nw)^{nu k} ≤ 4096``; the inequalities are imposed by
-        cutting planes).
+        cutting planes). At most 65 536 products are accepted.
     beta_max : float, optional
         Largest ``β`` searched for a witness.
     max_length : int, optional
@@ -835,6 +836,14 @@ def stability_boundary(
             f"the gain polytope has (2 nx H)^nu = {loop.n_vertices} vertices; at most "
             f"{_MAX_VERTICES} are handled"
         )
+    if lift is None:
+        lift = max(1, min(4, int(math.floor(math.log(4096) / math.log(loop.n_vertices)))))
+    lift = check_count(lift, "lift", minimum=1, maximum=8)
+    if loop.n_vertices**lift > _MAX_LIFTED:
+        raise InputError(
+            f"lift = {lift} gives {loop.n_vertices}^{lift} products of the vertex matrices; at "
+            f"most {_MAX_LIFTED} are handled"
+        )
     rng = np.random.default_rng(seed)
     found = _find_witness(loop, beta_max, max_length, rng)
     seq: tuple[int, ...] | None
@@ -843,9 +852,6 @@ def stability_boundary(
     else:
         b_up, seq = found
         hi = b_up
-    if lift is None:
-        lift = max(1, min(4, int(math.floor(math.log(4096) / math.log(loop.n_vertices)))))
-    lift = check_count(lift, "lift", minimum=1, maximum=8)
     got: tuple[PolytopeNorm | QuadraticNorm, float] | None = None
     aim = want
     if seq is not None and loop.nz <= HULL_MAX_DIM and loop.n_vertices <= HULL_MAX_MATRICES:

@@ -161,6 +161,8 @@ def test_bad_inputs() -> None:
         switched_loop((0.9, 1.0), 0.15, lai_seiler("unit").Delta)
     with pytest.raises(InputError, match="rtol"):
         stability_boundary((ex.A, ex.B), ex.K, ex.Delta, rtol=-1.0)
+    with pytest.raises(InputError, match=r"lift = 5 gives 16\^5 products"):
+        stability_boundary((ex.A, ex.B), ex.K, ex.Delta, H=8, lift=5)  # 16 vertex gains
 
 
 # soundness against an independent brute-force search: the jsr category of the campaign
