@@ -101,9 +101,13 @@ _SEARCH_PRODUCTS = 4096
 #: Greedy cycle searches per candidate search, and their length.
 _GREEDY_STARTS = 2
 _GREEDY_STEPS = 3000
-#: Largest vertex set handled, and most products the lifted quadratic norm is built on.
+#: Largest vertex set handled.
 _MAX_VERTICES = 4096
-_MAX_LIFTED = 65536
+#: Default length of the lifted products (at most this, and at most this many products), and
+#: the most products an explicit ``lift`` may give.
+_DEFAULT_LIFT = 4
+_LIFT_PRODUCTS = 4096
+_MAX_LIFT_PRODUCTS = 65536
 
 
 def _delta_loop(plant: Any, K: Any, uncertainty: Any, estimator: Estimator | None) -> DeltaLoop:
@@ -568,19 +572,22 @@ def _best_candidate(A: np.ndarray, weights: list[np.ndarray], max_length: int,
     return best_concatenation(A, [seq for _, seq in found] + seen)
 
 
-def _join_down(loop: SwitchedLoop, hi: float, seq: tuple[int, ...],
-               seen: list[tuple[int, ...]]) -> tuple[float, tuple[int, ...]]:
-    """Lower the witness end by joining the ``seen`` sequences at the current crossing.
+def _lower_witness(
+    loop: SwitchedLoop, hi: float, seq: tuple[int, ...], seen: list[tuple[int, ...]],
+    search: Callable[[np.ndarray], tuple[float, tuple[int, ...]]],
+) -> tuple[float, tuple[int, ...]]:
+    """Lower the proven witness end ``hi`` of ``seq`` with the products ``search`` finds.
 
-    Which of two sequences grows faster depends on ``β``, so joins that lost at an earlier
-    crossing can win at a lower one. Candidates are compared by their floating-point
-    crossings and only the last is proven (``hi`` must be proven for ``seq``). Appends what
-    it finds to ``seen``.
+    ``search`` is run on the vertex matrices just below the current crossing; a product it
+    finds diverging there has a lower crossing, and the search repeats from it (which of two
+    sequences grows faster depends on ``β``, so what lost at an earlier crossing can win at a
+    lower one). Candidates are compared by their floating-point crossings and only the last
+    is proven. Appends what it finds to ``seen``.
     """
     start, first = hi, seq
     for _ in range(_MAX_CANDIDATES):
         below = hi * (1 - 1e-9)
-        rate, w = best_concatenation(loop.vertices(below), seen)
+        rate, w = search(loop.vertices(below))
         if rate <= 1.0 + WITNESS_MARGIN:
             break
         h2 = _crossing(loop, w, 0.0, below, prove=False)
@@ -629,17 +636,8 @@ def _find_witness(
     if hi is None:
         return None
     seen.append(seq)
-    for _ in range(20):  # improve: a better product at the crossing lowers it
-        rate, s2 = _best_candidate(loop.vertices(hi * (1 - 1e-9)), weights, max_length, rng,
-                                   seen)
-        if rate <= 1.0 + WITNESS_MARGIN:
-            break
-        h2 = _crossing(loop, s2, 0.0, hi * (1 - 1e-9))
-        if h2 is None or not h2 < hi:
-            break
-        seq, hi = s2, h2
-        seen.append(seq)
-    return hi, seq
+    return _lower_witness(loop, hi, seq, seen,
+                          lambda A: _best_candidate(A, weights, max_length, rng, seen))
 
 
 def _certify(loop: SwitchedLoop, beta: float, *lengths: int
@@ -681,7 +679,8 @@ def _polytope_search(
         if h2 is None or not h2 < hi:
             break
         seen.append(better)
-        hi, seq = _join_down(loop, h2, better, seen)
+        hi, seq = _lower_witness(loop, h2, better, seen,
+                                 lambda A: best_concatenation(A, seen))
     return hi, seq, None
 
 
@@ -837,12 +836,13 @@ def stability_boundary(
             f"{_MAX_VERTICES} are handled"
         )
     if lift is None:
-        lift = max(1, min(4, int(math.floor(math.log(4096) / math.log(loop.n_vertices)))))
+        lift = max([1] + [k for k in range(1, _DEFAULT_LIFT + 1)
+                          if loop.n_vertices**k <= _LIFT_PRODUCTS])
     lift = check_count(lift, "lift", minimum=1, maximum=8)
-    if loop.n_vertices**lift > _MAX_LIFTED:
+    if loop.n_vertices**lift > _MAX_LIFT_PRODUCTS:
         raise InputError(
             f"lift = {lift} gives {loop.n_vertices}^{lift} products of the vertex matrices; at "
-            f"most {_MAX_LIFTED} are handled"
+            f"most {_MAX_LIFT_PRODUCTS} are handled"
         )
     rng = np.random.default_rng(seed)
     found = _find_witness(loop, beta_max, max_length, rng)
