@@ -56,6 +56,7 @@ from .exceptions import InputError, NumericalError
 from .extremal_norms import (
     HULL_MAX_DIM,
     HULL_MAX_MATRICES,
+    MAX_LIFT_PRODUCTS,
     PolytopeNorm,
     QuadraticNorm,
     hull_polytope,
@@ -103,11 +104,9 @@ _GREEDY_STARTS = 2
 _GREEDY_STEPS = 3000
 #: Largest vertex set handled.
 _MAX_VERTICES = 4096
-#: Default length of the lifted products (at most this, and at most this many products), and
-#: the most products an explicit ``lift`` may give.
+#: Default length of the lifted products (at most this, and at most this many products).
 _DEFAULT_LIFT = 4
 _LIFT_PRODUCTS = 4096
-_MAX_LIFT_PRODUCTS = 65536
 
 
 def _delta_loop(plant: Any, K: Any, uncertainty: Any, estimator: Estimator | None) -> DeltaLoop:
@@ -839,10 +838,10 @@ def stability_boundary(
         lift = max([1] + [k for k in range(1, _DEFAULT_LIFT + 1)
                           if loop.n_vertices**k <= _LIFT_PRODUCTS])
     lift = check_count(lift, "lift", minimum=1, maximum=8)
-    if loop.n_vertices**lift > _MAX_LIFT_PRODUCTS:
+    if loop.n_vertices**lift > MAX_LIFT_PRODUCTS:
         raise InputError(
             f"lift = {lift} gives {loop.n_vertices}^{lift} products of the vertex matrices; at "
-            f"most {_MAX_LIFT_PRODUCTS} are handled"
+            f"most {MAX_LIFT_PRODUCTS} are handled"
         )
     rng = np.random.default_rng(seed)
     found = _find_witness(loop, beta_max, max_length, rng)

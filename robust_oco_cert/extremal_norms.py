@@ -57,6 +57,8 @@ _GAMMA_RTOL = 1e-6
 _CUT_DIRECT = 64
 _CUT_STEP = 20
 _CUT_ROUNDS = 50
+#: Most products a quadratic norm is built on (by cutting planes beyond ``_CUT_DIRECT``).
+MAX_LIFT_PRODUCTS = 65536
 
 
 # --------------------------------------------------------------------------------------------
@@ -624,7 +626,10 @@ def quadratic_norm(matrices: Any, gamma: float, *, length: int = 1) -> Quadratic
 
 
 def quadratic_certificate(A: np.ndarray, k: int, lower: float) -> QuadraticNorm:
-    """Best quadratic norm on the products of length ``k`` (bisection on ``γ``), certified."""
+    """Best quadratic norm on the products of length ``k`` (bisection on ``γ``), certified.
+
+    Beyond ``_CUT_DIRECT`` products each bisection step imposes them by cutting planes.
+    """
     X, _, _ = products_with_error(A, k)
     scale = lower**k if lower > 0 else float(np.linalg.norm(X, 2, axis=(1, 2)).max()) or 1.0
     Xs = X / scale
@@ -632,10 +637,10 @@ def quadratic_certificate(A: np.ndarray, k: int, lower: float) -> QuadraticNorm:
     lo = 1.0 - 1e-12 if lower > 0 else 0.0
     best = QuadraticNorm(P=read_only(np.eye(A.shape[1]), dtype=None), length=k, gamma=hi * scale)
     best_up = best.bound(A)
-    prob = _QuadraticProblem(Xs)
+    prob = _QuadraticProblem(Xs) if len(Xs) <= _CUT_DIRECT else None  # reused across steps
     while hi - lo > _GAMMA_RTOL * hi:
         mid = 0.5 * (lo + hi)
-        P = prob.solve(mid**2)
+        P = prob.solve(mid**2) if prob is not None else _cutting_planes(Xs, mid**2)
         if P is None:
             lo = mid
             continue

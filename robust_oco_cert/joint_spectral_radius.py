@@ -58,6 +58,7 @@ from .exceptions import InputError, SolverError
 from .extremal_norms import (
     HULL_MAX_DIM,
     HULL_MAX_MATRICES,
+    MAX_LIFT_PRODUCTS,
     PolytopeNorm,
     QuadraticNorm,
     hull_polytope,
@@ -95,8 +96,8 @@ __all__ = [
 
 #: Upper-bound methods of :func:`jsr`.
 METHODS: tuple[str, ...] = ("auto", "polytope", "quadratic")
-#: Largest number of products of one length the quadratic norm is built on.
-_MAX_LIFTED = 64
+#: Products of one length the default quadratic norm is built on (at most).
+_DEFAULT_LIFTED = 64
 #: Candidates the invariant-polytope algorithm tries (each failure gives a better one).
 _MAX_CANDIDATES = 20
 #: Single matrices joined with the best product of the search (at most this many).
@@ -222,8 +223,9 @@ def jsr(
     max_length : int, optional
         Longest product examined by the lower-bound search.
     lift : int, optional
-        Length of the products the quadratic norm is built on; default the largest ``k`` with
-        ``m^k ≤ 64``, at most 6.
+        Length of the products the quadratic norm is built on; default the largest ``k ≤ 6``
+        with ``m^k ≤ 64``. At most 65 536 products are accepted; beyond 64 the inequalities
+        are imposed by cutting planes.
     max_vertices : int, optional
         Largest polytope tried before the polytope algorithm gives up.
 
@@ -250,11 +252,11 @@ def jsr(
     max_vertices = check_count(max_vertices, "max_vertices", minimum=1, maximum=10**5)
     m, n, _ = A.shape
     if lift is None:
-        lift = max(1, min(6, int(math.floor(math.log(_MAX_LIFTED) / math.log(max(m, 2))))))
+        lift = max([1] + [k for k in range(1, 7) if m**k <= _DEFAULT_LIFTED])
     lift = check_count(lift, "lift", minimum=1, maximum=16)
-    if m**lift > 10 * _MAX_LIFTED:
+    if m**lift > MAX_LIFT_PRODUCTS:
         raise InputError(f"lift = {lift} gives {m}^{lift} products; at most "
-                         f"{10 * _MAX_LIFTED} are accepted")
+                         f"{MAX_LIFT_PRODUCTS} are accepted")
     lower, seq = best_products(A, max_length=max_length)
     # joins of the best product with the single matrices can beat every product searched
     lower, seq = best_concatenation(A, [seq, *((i,) for i in range(min(m, _JOIN_SINGLES)))])

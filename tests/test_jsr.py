@@ -156,17 +156,43 @@ def test_result_interface() -> None:
         r.lower = 0.0  # type: ignore[misc]
 
 
+def _full_sdp_gamma(X: np.ndarray, lo: float, hi: float) -> float:
+    """Smallest ``γ`` (to 1e-5) with ``X_i' P X_i ⪯ γ² P`` for all ``i``, all imposed at once."""
+    from robust_oco_cert.extremal_norms import _QuadraticProblem
+
+    prob = _QuadraticProblem(X)
+    while hi - lo > 1e-5 * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if prob.solve(mid**2) is not None else (mid, hi)
+    return hi
+
+
 def test_quadratic_norm_by_cutting_planes_matches_the_full_sdp() -> None:
-    # 3^4 = 81 products of length 4: quadratic_norm imposes them by cutting planes, while
-    # quadratic_certificate imposes all of them at once (its bisection gives the best gamma)
+    # 3^4 = 81 products of length 4: quadratic_norm and quadratic_certificate impose them by
+    # cutting planes; the reference imposes all of them at once
     from robust_oco_cert.extremal_norms import _CUT_DIRECT, quadratic_certificate
-    from robust_oco_cert.matrix_products import best_products
+    from robust_oco_cert.matrix_products import best_products, products_with_error
 
     rng = np.random.default_rng(3)
     A = rng.standard_normal((3, 3, 3)) / 3
     assert 3**4 > _CUT_DIRECT
     lower = best_products(A, max_length=8)[0]
+    X = products_with_error(A, 4)[0] / lower**4
+    top = float(np.linalg.norm(X, 2, axis=(1, 2)).max())
+    full = lower * _full_sdp_gamma(X, 1.0 - 1e-12, top) ** 0.25
     best = quadratic_certificate(A, 4, lower).bound(A)
+    assert lower <= best <= full * (1 + 1e-4)
     q = quadratic_norm(A, best * (1 + 1e-3), length=4)
     assert q is not None and q.bound(A) <= best * (1 + 2e-3)
     assert quadratic_norm(A, lower * (1 - 1e-3), length=4) is None  # below a witness: none
+
+
+def test_jsr_lift_beyond_64_products_and_its_limit() -> None:
+    rng = np.random.default_rng(5)
+    A = rng.standard_normal((4, 3, 3)) / 3
+    r3 = jsr(A, method="quadratic", lift=3)  # 64 products: one SDP
+    r4 = jsr(A, method="quadratic", lift=4)  # 256 products: cutting planes
+    assert r4.certificate.length == 4 and r4.verify()
+    assert r4.lower <= r4.upper <= r3.upper * (1 + 1e-6)
+    with pytest.raises(InputError, match=r"lift = 9 gives 4\^9 products"):
+        jsr(A, lift=9)
