@@ -477,6 +477,10 @@ def _cone_bound(N: np.ndarray, U: np.ndarray, groups: list[np.ndarray], pair: np
     return best
 
 
+#: Periods of the product :func:`proven_rate` tries, in turn.
+_PROOF_PERIODS = (1, 2, 4)
+
+
 def proven_rate(factors: Any, errors: Any = None) -> float:
     """Proven lower bound on ``ρ(F_p ⋯ F_1)^{1/p}`` (module docstring); ``0.0`` if none.
 
@@ -493,7 +497,9 @@ def proven_rate(factors: Any, errors: Any = None) -> float:
     float
         ``r`` with ``ρ(Π)^{1/p} ≥ r`` for the exact product; ``0.0`` when no bound can be
         proven (e.g. two leading eigenvalues too close to separate, or an ill-conditioned
-        eigenvector basis).
+        eigenvector basis). When one period cannot be proven, two and four periods are tried
+        (``ρ(Π^j)^{1/(jp)} = ρ(Π)^{1/p}``): a power shortens the nilpotent Jordan blocks that
+        make a basis ill-conditioned, e.g. the zero eigenvalues of shift registers.
 
     Examples
     --------
@@ -507,8 +513,18 @@ def proven_rate(factors: Any, errors: Any = None) -> float:
     if E.shape != F.shape or np.any(E < 0):
         raise DimensionError(f"errors must be non-negative with the shape {F.shape} of factors; "
                              f"found shape {E.shape}")
+    E = np.array(E, dtype=float)
+    for periods in _PROOF_PERIODS:
+        rate = _proven_rate_once(np.tile(F, (periods, 1, 1)), np.tile(E, (periods, 1, 1)))
+        if rate > 0.0:
+            return rate
+    return 0.0
+
+
+def _proven_rate_once(F: np.ndarray, E: np.ndarray) -> float:
+    """:func:`proven_rate` from the product of ``F`` itself (``0.0`` if not provable)."""
     p, n, _ = F.shape
-    P, R, s = _enclosed_product(F, np.array(E, dtype=float))
+    P, R, s = _enclosed_product(F, E)
     got = _real_eigenbasis(P)
     if got is None:
         return 0.0

@@ -105,3 +105,22 @@ def test_boundary_witness_is_proven_and_forgeries_fail() -> None:
     # below the crossing (1e-7 relative; the end lies about 2e-9 above it) the proof must fail
     low = dataclasses.replace(b, beta_upper=b.beta_upper * (1 - 1e-7))
     assert not low.verify()
+
+
+def test_a_defective_product_is_proven_from_its_powers() -> None:
+    # H = 2 shift registers give the vertex matrix a nilpotent block: one period has an
+    # ill-conditioned eigenvector basis, two periods prove the rate (the reference is the
+    # spectral radius in 50 digits)
+    from robust_oco_cert.matrix_products import _proven_rate_once
+
+    rng = np.random.default_rng(3)
+    B = rng.standard_normal((3, 2)) * 0.1
+    loop = switched_loop((np.diag([0.9, 0.7, 0.5]), B), np.zeros((2, 3)), np.eye(2) * 0.3, H=2)
+    F = loop.vertices(8.0)[6:7]
+    assert _proven_rate_once(F, np.zeros_like(F)) == 0.0
+    r = proven_rate(F)
+    assert 1.1 < r <= exact_rate(F)
+    assert loop.proven_rate(8.0, (6,)) > 1.1
+    b = stability_boundary((np.diag([0.9, 0.7, 0.5]), B), np.zeros((2, 3)), np.eye(2) * 0.3,
+                           H=2, n_constant=0)
+    assert b.witness == (6,) and b.beta < b.beta_upper < 7.26 and b.verify()
