@@ -71,6 +71,7 @@ from .matrix_products import (
     proven_rate,
 )
 from .oco import MAX_H
+from .rounding import directed
 from .systems import as_plant
 
 __all__ = [
@@ -250,15 +251,6 @@ def switched_loop(
 # --------------------------------------------------------------------------------------------
 # results
 # --------------------------------------------------------------------------------------------
-def _directed(x: float, digits: int, *, up: bool) -> str:
-    """``x`` to ``digits`` significant digits, rounded up or down (not to nearest)."""
-    if not math.isfinite(x) or x == 0.0:
-        return f"{x:.{digits}g}"
-    q = 10.0 ** (math.floor(math.log10(abs(x))) - digits + 1)
-    v = (math.ceil if up else math.floor)(x / q) * q
-    return f"{v:.{digits}g}"
-
-
 @dataclass(frozen=True, eq=False)
 class ConstantGainSearch:
     """A constant gain ``M`` found to destabilise the loop (search result, not a proof).
@@ -287,8 +279,9 @@ class ConstantGainSearch:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
-        return {"beta_found": self.beta, "gain": self.gain.tolist(),
-                "spectral_radius": self.spectral_radius, "directions": self.directions,
+        return {"beta_found": json_float(self.beta), "gain": self.gain.tolist(),
+                "spectral_radius": json_float(self.spectral_radius),
+                "directions": self.directions,
                 "proven": False}
 
 
@@ -360,8 +353,10 @@ class StabilityBoundary:
 
     @property
     def width(self) -> float:
-        """``beta_upper / beta − 1``."""
-        return self.beta_upper / self.beta - 1.0 if self.beta > 0 else math.inf
+        """``beta_upper / beta − 1`` (``inf`` without a witness)."""
+        if self.beta > 0 and math.isfinite(self.beta_upper):
+            return self.beta_upper / self.beta - 1.0
+        return math.inf
 
     @property
     def witness_period(self) -> int:
@@ -388,22 +383,25 @@ class StabilityBoundary:
 
     def __repr__(self) -> str:
         # each figure rounded in the direction that keeps its claim true
+        upper = (f"{directed(self.beta_upper, 8, up=True)} (witness period "
+                 f"{self.witness_period}, rate >= {directed(self.witness_rate, 12, up=False)})"
+                 if self.witness else "nan (no witness found)")
+        const = (f"destabilising M found at {self.constant.beta:.6g}"
+                 if math.isfinite(self.constant.beta) else "no destabilising M found")
         return (
-            f"StabilityBoundary(beta={_directed(self.beta, 8, up=False)} (certified, JSR <= "
-            f"{_directed(self.jsr_upper, 9, up=True)}), beta_upper="
-            f"{_directed(self.beta_upper, 8, up=True)} (witness period {self.witness_period}, "
-            f"rate >= {_directed(self.witness_rate, 12, up=False)}), width={self.width:.2e}, "
-            f"constant gains: destabilising M found at {self.constant.beta:.6g})"
+            f"StabilityBoundary(beta={directed(self.beta, 8, up=False)} (certified, JSR <= "
+            f"{directed(self.jsr_upper, 9, up=True)}), beta_upper={upper}, "
+            f"width={self.width:.2e}, constant gains: {const})"
         )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
         return {
-            "beta": self.beta, "beta_upper": self.beta_upper, "certified": self.certified,
-            "reason": self.reason, "norm": self.norm, "width": self.width,
-            "jsr_upper": self.jsr_upper, "certificate": self.certificate.to_dict(),
-            "growth_beta": self.growth_beta,
-            "witness": list(self.witness), "witness_rate": self.witness_rate,
+            "beta": self.beta, "beta_upper": json_float(self.beta_upper),
+            "certified": self.certified, "reason": self.reason, "norm": self.norm,
+            "width": json_float(self.width), "jsr_upper": self.jsr_upper,
+            "certificate": self.certificate.to_dict(), "growth_beta": json_float(self.growth_beta),
+            "witness": list(self.witness), "witness_rate": json_float(self.witness_rate),
             "witness_gains": self.witness_gains.tolist(),
             "growth_log10": [json_float(g) for g in self.growth],
             "constant": self.constant.to_dict(),
@@ -890,14 +888,16 @@ def stability_boundary(
     width = b_up / beta - 1.0 if beta > 0 and found is not None else math.inf
     if rtol is not None and not width <= rtol * (1.0 + 1e-9):  # beta = hi / (1 + rtol), rounded
         raise NumericalError(
-            f"the bracket [{_directed(beta, 10, up=False)}, {_directed(b_up, 10, up=True)}] has "
+            f"the bracket [{directed(beta, 10, up=False)}, {directed(b_up, 10, up=True)}] has "
             f"relative width {width:.3g} > rtol = "
             f"{rtol:g}; use rtol=None for the best certified bracket"
         )
     hint = b_up if found is not None else max(beta, 1.0)
     const = _constant_search(loop, hint, n_constant, rng)
     growth, demo = np.empty(0), math.nan
-    if seq is not None:
+    if seq is None:
+        reason += f"; no witness found up to beta_max = {beta_max:g}"
+    else:
         demo = b_up * (1.0 + _DEMO_EXCESS)
         gains = loop.vertex_gains(demo)[list(seq)]
         growth = _simulate_witness(loop, gains, T)

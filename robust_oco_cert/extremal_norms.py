@@ -247,7 +247,7 @@ def invariant_polytope(
 ) -> PolytopeNorm | None:
     """Guglielmi–Protasov algorithm with the candidate ``seq``; ``None`` if it does not close."""
     m, n, _ = A.shape
-    if n <= HULL_MAX_DIM and m <= HULL_MAX_MATRICES:
+    if 1 < n <= HULL_MAX_DIM and m <= HULL_MAX_MATRICES:  # Qhull needs two dimensions
         return hull_polytope(A, seq, max_vertices=max_vertices)[0]
     lam = product_rate(A, seq)
     if not lam > 0:
@@ -488,6 +488,8 @@ def hull_polytope(
     """
     from scipy.spatial import QhullError  # lazy: keeps the package import light
 
+    if A.shape[1] == 1:  # an interval: Qhull needs two dimensions, the LP version does not
+        return invariant_polytope(A, seq, max_vertices), None
     lam = product_rate(A, seq)
     if not lam > 0:
         return None, None

@@ -47,6 +47,7 @@ References
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -78,6 +79,7 @@ from .matrix_products import (
     product,
     product_rate,
 )
+from .rounding import directed
 
 __all__ = [
     "METHODS",
@@ -102,6 +104,15 @@ _DEFAULT_LIFTED = 64
 _MAX_CANDIDATES = 20
 #: Single matrices joined with the best product of the search (at most this many).
 _JOIN_SINGLES = 64
+
+
+def _power_of_two_scale(A: np.ndarray) -> int:
+    """Exponent ``e`` with ``max |A| · 2^{-e}`` in ``[1/2, 1)``; ``0`` if that is not exact."""
+    top = float(np.abs(A).max())
+    if top == 0.0:
+        return 0
+    e = math.frexp(top)[1]
+    return e if np.array_equal(np.ldexp(np.ldexp(A, -e), e), A) else 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,6 +140,9 @@ class JSRBracket:
         the rounding margin of the check.
     matrices : ndarray, shape (m, n, n)
         The family (read-only).
+    scale : int
+        The certificate is for ``matrices · 2^{-scale}`` (an exact power-of-two rescaling to
+        entries of order 1; ``0`` when none was needed or it would not be exact).
 
     Examples
     --------
@@ -147,6 +161,7 @@ class JSRBracket:
     method: str
     exact: bool
     matrices: np.ndarray
+    scale: int = 0
 
     @property
     def width(self) -> float:
@@ -159,8 +174,9 @@ class JSRBracket:
         Checks that the certificate bounds the JSR by at most ``upper`` and that the witness
         sequence reproduces ``lower`` (to a relative ``1e-9``).
         """
-        up = self.certificate.bound(self.matrices)
-        lo = product_rate(self.matrices, self.witness)
+        scaled = np.ldexp(self.matrices, -self.scale)
+        up = math.ldexp(self.certificate.bound(scaled), self.scale)
+        lo = math.ldexp(product_rate(scaled, self.witness), self.scale)
         return bool(up <= self.upper and abs(lo - self.lower) <= 1e-9 * max(self.lower, 1e-300)
                     and self.lower <= self.upper)
 
@@ -168,7 +184,8 @@ class JSRBracket:
         seq = self.witness if len(self.witness) <= 12 else (
             f"{self.witness[:12]}... (length {len(self.witness)})")
         return (
-            f"JSRBracket(lower={self.lower:.10g}, upper={self.upper:.10g}, method={self.method!r}"
+            f"JSRBracket(lower={directed(self.lower, 10, up=False)}, "
+            f"upper={directed(self.upper, 10, up=True)}, method={self.method!r}"
             f", exact={self.exact}, witness={seq})"
         )
 
@@ -176,7 +193,7 @@ class JSRBracket:
         """JSON-ready summary (with the certificate's data)."""
         return {"lower": self.lower, "upper": self.upper, "witness": list(self.witness),
                 "method": self.method, "exact": self.exact, "width": self.width,
-                "certificate": self.certificate.to_dict()}
+                "scale": self.scale, "certificate": self.certificate.to_dict()}
 
 
 # --------------------------------------------------------------------------------------------
@@ -186,7 +203,7 @@ def _polytope_candidates(
     A: np.ndarray, seq: tuple[int, ...], lower: float, max_vertices: int
 ) -> tuple[PolytopeNorm | None, tuple[int, ...], float]:
     """Invariant polytopes from ``seq``; a better product found on the way replaces it."""
-    if A.shape[1] > HULL_MAX_DIM or A.shape[0] > HULL_MAX_MATRICES:
+    if not 1 < A.shape[1] <= HULL_MAX_DIM or A.shape[0] > HULL_MAX_MATRICES:
         return invariant_polytope(A, seq, max_vertices), seq, lower
     for _ in range(_MAX_CANDIDATES):
         poly, better = hull_polytope(A, seq, max_vertices=max_vertices)
@@ -257,6 +274,8 @@ def jsr(
     if m**lift > MAX_LIFT_PRODUCTS:
         raise InputError(f"lift = {lift} gives {m}^{lift} products; at most "
                          f"{MAX_LIFT_PRODUCTS} are accepted")
+    scale = _power_of_two_scale(A)
+    original, A = A, np.ldexp(A, -scale)  # exact: entries of order 1 whatever the input's size
     lower, seq = best_products(A, max_length=max_length)
     # joins of the best product with the single matrices can beat every product searched
     lower, seq = best_concatenation(A, [seq, *((i,) for i in range(min(m, _JOIN_SINGLES)))])
@@ -286,7 +305,12 @@ def jsr(
         if up < upper:
             upper, cert, used, exact = up, q, "quadratic", False
     assert cert is not None
-    upper = max(upper, lower)
-    return JSRBracket(lower=lower, upper=upper, witness=seq,
-                      product=read_only(product(A, seq), dtype=None),
-                      certificate=cert, method=used, exact=exact, matrices=A)
+    upper = math.ldexp(max(upper, lower), scale)
+    if 0.0 < upper < sys.float_info.min:  # a subnormal result may have been rounded down
+        upper = math.nextafter(upper, math.inf)
+    with np.errstate(over="ignore"):  # a witness product beyond the float range is inf
+        witness_product = np.ldexp(product(A, seq), scale * len(seq))
+    return JSRBracket(lower=math.ldexp(lower, scale), upper=upper, witness=seq,
+                      product=read_only(witness_product, dtype=None), certificate=cert,
+                      method=used, exact=exact, matrices=read_only(original, dtype=None),
+                      scale=scale)

@@ -7,13 +7,14 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
 from .exceptions import NumericalError
 
-__all__ = ["UNIT_ROUNDOFF", "gamma_n", "round_up"]
+__all__ = ["UNIT_ROUNDOFF", "gamma_n", "round_up", "directed"]
 
 #: Unit roundoff ``u`` of IEEE double precision.
 UNIT_ROUNDOFF = 2.0**-53
@@ -51,3 +52,20 @@ def round_up(x: Any, ulps: int = 4) -> np.ndarray:
     for _ in range(ulps):
         out = np.nextafter(out, np.inf)
     return out
+
+
+def directed(x: float, digits: int, *, up: bool) -> str:
+    """``x`` to ``digits`` significant digits, rounded up or down (not to nearest).
+
+    For printing bounds: a lower end is shown rounded down, an upper end rounded up.
+
+    Examples
+    --------
+    >>> directed(1.5941754554846561, 10, up=True), directed(1.5941754554846561, 10, up=False)
+    ('1.594175456', '1.594175455')
+    """
+    if not math.isfinite(x) or x == 0.0:
+        return f"{x:.{digits}g}"
+    q = 10.0 ** (math.floor(math.log10(abs(x))) - digits + 1)
+    v = (math.ceil if up else math.floor)(x / q) * q
+    return f"{v:.{digits}g}"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 
 import numpy as np
@@ -167,3 +168,14 @@ def test_bad_inputs() -> None:
 
 # soundness against an independent brute-force search: the jsr category of the campaign
 # (tests/test_campaign.py, robust_oco_cert.selfcheck)
+
+
+def test_no_witness_below_beta_max_is_said_and_serialises() -> None:
+    ex = lai_seiler("output")  # the boundary is at 1.8236: nothing diverges up to beta_max = 1
+    b = stability_boundary((ex.A, ex.B), ex.K, ex.Delta, beta_max=1.0, lift=1, n_constant=0)
+    assert b.witness == () and math.isnan(b.beta_upper) and b.width == math.inf
+    assert 0.99 < b.beta < 1.0 and b.verify()
+    assert "no witness found up to beta_max = 1" in b.reason
+    assert "beta_upper=nan (no witness found)" in repr(b)
+    d = json.loads(json.dumps(b.to_dict(), allow_nan=False))
+    assert d["beta_upper"] is None and d["width"] == "inf"

@@ -151,7 +151,7 @@ def test_result_interface() -> None:
     assert isinstance(r, JSRBracket)
     d = r.to_dict()
     assert d["certificate"]["kind"] == "polytope" and d["exact"] is True
-    assert "JSRBracket(lower=1.618033989" in repr(r)
+    assert "JSRBracket(lower=1.618033988, upper=1.618033989" in repr(r)
     with pytest.raises(dataclasses.FrozenInstanceError):
         r.lower = 0.0  # type: ignore[misc]
 
@@ -196,3 +196,27 @@ def test_jsr_lift_beyond_64_products_and_its_limit() -> None:
     assert r4.lower <= r4.upper <= r3.upper * (1 + 1e-6)
     with pytest.raises(InputError, match=r"lift = 9 gives 4\^9 products"):
         jsr(A, lift=9)
+
+
+def test_one_by_one_matrices_give_the_largest_modulus() -> None:
+    r = jsr([[[2.0]], [[-3.0]]])
+    assert r.lower == 3.0 and 3.0 <= r.upper <= 3.0 * (1 + 1e-8) and r.exact and r.verify()
+    assert jsr([[0.5]]).lower == 0.5
+
+
+@pytest.mark.parametrize("k", [-996, -300, 300, 997])
+def test_extreme_scales_are_exact_powers_of_two(k: int) -> None:
+    # JSR(2^k A) = 2^k JSR(A): the bracket of a scaled family is the scaled bracket
+    ref = jsr(GOLDEN_PAIR)
+    r = jsr(np.ldexp(np.array(GOLDEN_PAIR), k))
+    assert r.lower == math.ldexp(ref.lower, k) and r.upper == math.ldexp(ref.upper, k)
+    assert r.verify() and r.scale == ref.scale + k
+    assert r.to_dict()["scale"] == r.scale
+
+
+def test_repr_rounds_outwards() -> None:
+    r = jsr(GOLDEN_PAIR)
+    text = repr(r)
+    lo = float(text.split("lower=")[1].split(",")[0])
+    up = float(text.split("upper=")[1].split(",")[0])
+    assert lo <= r.lower and up >= r.upper
