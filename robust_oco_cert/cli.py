@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import zipfile
 from pathlib import Path
@@ -36,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .exceptions import CertificateFormatError, RobustOCOError
+from .exceptions import CertificateFormatError, InputError, RobustOCOError
 
 __all__ = ["main", "load_system_file"]
 
@@ -158,8 +159,10 @@ def _cmd_certify(args: argparse.Namespace) -> int:
     plant, K = (kwargs.pop("A"), kwargs.pop("B")), kwargs.pop("K")
     if "Delta" in kwargs:
         kwargs["uncertainty"] = kwargs.pop("Delta")
-    report = certify_margin(plant, K, rtol=args.rtol, norm=args.norm,
-                            H=args.H if args.norm == "l2" else None, **kwargs)
+    if args.norm == "linf" and args.H is not None:
+        raise InputError("--H applies to --norm l2 only (the l-inf certificate bounds "
+                         "||M_t||_{inf->inf}, which covers every FIR length)")
+    report = certify_margin(plant, K, rtol=args.rtol, norm=args.norm, H=args.H, **kwargs)
     if args.out and report.certificate is not None:
         Path(args.out).write_text(report.certificate.to_json(indent=1))
     elif args.out:
@@ -279,7 +282,8 @@ def _build_parser() -> argparse.ArgumentParser:
     c.add_argument("--method", choices=DSCALE_METHODS)
     c.add_argument("--norm", choices=("linf", "l2"), default="linf",
                    help="induced norm of the certificate (l2: KYP LMI, H-inf bound of Delta)")
-    c.add_argument("--H", type=int, default=1, help="FIR length of the OCO gains (l2 units)")
+    c.add_argument("--H", type=int, default=None,
+                   help="FIR length of the OCO gains (--norm l2 only; default 1)")
     c.add_argument("--rtol", type=float, default=None,
                    help="l-inf: relative gap of the norm bounds (default: the tightest "
                         "certifiable, aiming at 1e-9); l2: of the bisection on beta")
@@ -315,6 +319,9 @@ def main(argv: list[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
     try:
         return int(args.func(args))
+    except BrokenPipeError:  # the reader stopped early (e.g. `| head`): not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except (RobustOCOError, ValueError, OSError) as exc:
         print(f"robust-oco-cert: error: {exc}", file=sys.stderr)
         return EXIT_ERROR

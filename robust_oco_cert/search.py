@@ -497,7 +497,7 @@ def _max_beta_l2(lft: Interconnection, delta: Any, *, blocks: Any, weight: Any, 
             norm_bound=norm_bound)
     sdp = _sdp_solver(solver)
     r: L2Search = lmi_beta_search(lft, delta, H=1 if H is None else H, blocks=blocks,
-                                  weight=weight, rtol=L2_RTOL if rtol is None else rtol,
+                                  weight=weight, rtol=L2_RTOL if rtol is None else check_rtol(rtol),
                                   solver=sdp)
     st = structure_of(lft, delta, blocks, weight, "delta")
     d = tuple(1.0 if not math.isfinite(x) else float(x) for x in r.d_scales)

@@ -295,6 +295,28 @@ def test_unwritable_out_exits_2(capsys, tmp_path):
     _one_line_error(err, "No such file or directory")
 
 
+@pytest.mark.parametrize("extra, needle", [
+    (("--H", "5"), "--H applies to --norm l2 only"),
+    (("--norm", "l2", "--H", "0"), "H must be an integer >= 1"),
+    (("--norm", "l2", "--rtol", "2"), "rtol must be in (0, 1)"),
+])
+def test_meaningless_options_exit_2(capsys, extra, needle):
+    code, _, err = _run(capsys, "certify", "--example", "lai-seiler", *extra)
+    assert code == 2
+    _one_line_error(err, needle)
+
+
+def test_a_closed_pipe_is_not_an_error(monkeypatch):
+    cli = importlib.import_module("robust_oco_cert.cli")
+
+    def closed(args):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(cli, "_cmd_certify", closed)
+    monkeypatch.setattr(cli.os, "dup2", lambda *a: None)  # keep pytest's stdout
+    assert main(["certify", "--example", "lai-seiler"]) == 0
+
+
 def test_internal_errors_exit_2_not_1(capsys, monkeypatch):
     # the module that defines certify_margin
     certify_module = importlib.import_module("robust_oco_cert.report")
