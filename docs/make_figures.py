@@ -59,7 +59,7 @@ STEPS: dict[str, tuple[tuple[str, ...], Callable[[], list[str]] | None]] = {
         sys.executable, "-c",
         "import matplotlib; matplotlib.use('Agg'); "
         "from robust_oco_cert import certify_margin, lai_seiler; ex = lai_seiler(); "
-        "ax = certify_margin(ex.plant, ex.K, uncertainty=ex.Delta).plot(); "
+        "ax = certify_margin(ex.plant, ex.K, uncertainty=ex.Delta).plot(l2_points=24); "
         f"ax.figure.savefig({str(FIGURES / 'margin_curve.png')!r}, dpi=120)"]),
     "soundness_campaign": (("soundness_campaign.png",), lambda: [
         sys.executable, str(ROOT / "benchmarks" / "soundness_campaign.py"), "--cases", "300",

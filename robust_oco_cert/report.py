@@ -17,6 +17,7 @@ from .exceptions import InputError, NumericalError, SolverError, UnstableSystemE
 from .hinf import hinf_norm
 from .lft import Estimator, Interconnection, build_lft
 from .norms import NormBound, linf_induced_norm
+from .rounding import directed
 from .search import NORMS, known_delta_beta, max_beta
 from .search_results import BetaResult, KnownDeltaResult
 from .systems import as_system
@@ -103,8 +104,11 @@ class MarginReport:
         })
 
     def __str__(self) -> str:
-        def f(x: float) -> str:
-            return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.6g}"
+        # a certified value is printed rounded down, a bound on what is certifiable rounded up
+        def f(x: float, up: bool = False) -> str:
+            if x is None or (isinstance(x, float) and math.isnan(x)):
+                return "n/a"
+            return directed(float(x), 6, up=up)
 
         nb = self.norm_bound
         l2 = self.norm == "l2"
@@ -114,7 +118,7 @@ class MarginReport:
                "induced l-inf norm, Theorem 2 of Lai & Seiler)"),
             _wrap(f"  status                      : {self.status}"
                   + (f" -- {self.reason}" if self.reason else "")),
-            f"  uncertainty bound delta     : {f(self.delta)}  ({self.delta_source}"
+            f"  uncertainty bound delta     : {self.delta:.6g}  ({self.delta_source}"
             + ("; H-inf norm)" if l2 else ")"),
         ]
         if l2:
@@ -125,17 +129,19 @@ class MarginReport:
                 lines += [
                     f"  per-step bound ||M_t||_2    : {f(r.beta_step)}  (= beta / sqrt(H); "
                     "impose with project_spectral_ball)",
-                    f"  SDP infeasible from         : {f(r.beta_infeasible)}  (solver's claim, "
+                    f"  SDP infeasible from         : {f(r.beta_infeasible, up=True)}  (solver's "
+                    "claim, "
                     "not certified: no proven bracket top in l2)",
                     f"  D-scales (d_Delta, d_M)     : {[round(x, 6) for x in self.d_scales]}",
                     f"  verified without solver     : {verified}",
                 ]
         else:
             lines += [
-                f"  ||P11|| (certified bracket) : [{nb.lower:.9g}, {nb.upper:.9g}]  "
+                f"  ||P11|| (certified bracket) : [{directed(nb.lower, 9, up=False)}, "
+                f"{directed(nb.upper, 9, up=True)}]  "
                 f"(horizon {nb.horizon})",
                 f"  certified beta (Theorem 2)  : {f(self.beta)}",
-                f"  no certificate above        : {f(self.beta_upper)}  "
+                f"  no certificate above        : {f(self.beta_upper, up=True)}  "
                 + ("(Theorem 2 on the norms' lower bounds)" if self.certified
                    else "(nothing certified: see status)"),
                 f"  Theorem 1 (unscaled) beta   : {f(self.theorem1_beta)}"
@@ -156,7 +162,7 @@ class MarginReport:
         if self.known_delta is not None:
             kd = self.known_delta
             lines.append(f"  known-Delta beta            : {f(kd.beta)}  (bracket top "
-                         f"{f(kd.beta_upper)}; exact for LTV operators of that gain)")
+                         f"{f(kd.beta_upper, up=True)}; exact for LTV operators of that gain)")
         if l2:
             lines.append("  units: l2 bounds are on ||M_LTV||_2->2; the l-inf report bounds the "
                          "row sums ||M_t||_inf->inf (they coincide when nu = nx*H = 1).")
@@ -170,12 +176,13 @@ class MarginReport:
         p.text(str(self))
 
     def _repr_html_(self) -> str:
-        def f(x: float) -> str:
-            return "n/a" if math.isnan(x) else f"{x:.6g}"
+        def f(x: float, up: bool = False) -> str:
+            return "n/a" if math.isnan(x) else directed(float(x), 6, up=up)
 
         rows = [("status", self.status + (f" ({self.reason})" if self.reason else "")),
-                ("norm", self.norm), ("delta", f"{f(self.delta)} ({self.delta_source})"),
-                ("certified beta", f(self.beta)), ("no certificate above", f(self.beta_upper)),
+                ("norm", self.norm), ("delta", f"{self.delta:.6g} ({self.delta_source})"),
+                ("certified beta", f(self.beta)),
+                ("no certificate above", f(self.beta_upper, up=True)),
                 ("D-scales", ", ".join(f(x) for x in self.d_scales))]
         if self.known_delta is not None:
             rows.append(("known-Delta beta", f(self.known_delta.beta)))
@@ -241,11 +248,11 @@ class MarginReport:
             ax.plot(deltas, betas, color=colors[n], label=f"certified beta, {label}")
         if self.certified and self.norm in norms:
             ax.plot([self.delta], [self.beta], "o", color=colors[self.norm],
-                    label=f"this report ({self.norm}): beta = {self.beta:.4g}")
+                    label=f"this report ({self.norm}): beta = {directed(self.beta, 4, up=False)}")
         if self.known_delta is not None:
             kd = self.known_delta
             ax.plot([self.delta], [kd.beta], "*", ms=12, color=colors[kd.norm],
-                    label=f"known Delta ({kd.norm}): beta = {kd.beta:.4g}")
+                    label=f"known Delta ({kd.norm}): beta = {directed(kd.beta, 4, up=False)}")
         ax.set_xlabel("delta (bound on ||Delta|| in the curve's norm)")
         ax.set_ylabel("largest certified beta")
         ax.set_yscale("log")

@@ -527,8 +527,8 @@ def test_certify_margin_paper_example_report():
     assert rep.beta <= rep.beta_upper and math.isnan(rep.theorem1_beta)  # delta ||P11|| > 1
     assert rep.known_delta is not None and rep.known_delta.beta > rep.beta
     text = str(rep)
-    for needle in ("certified beta (Theorem 2)  : 0.053437",
-                   "known-Delta beta            : 1.17889",
+    for needle in ("certified beta (Theorem 2)  : 0.0534369",
+                   "known-Delta beta            : 1.17888",
                    "binding rows                : p[0], w_hat[0]", "D-scales"):
         assert needle in text
     d = rep.to_dict()

@@ -60,8 +60,8 @@ def test_certify_example_prints_the_report(capsys):
     assert code == 0 and err == ""
     assert "Lai & Seiler Section V example, realization 'output'" in out
     assert "status                      : certified" in out
-    assert "certified beta (Theorem 2)  : 0.053437" in out
-    assert "known-Delta beta            : 1.17889" in out
+    assert "certified beta (Theorem 2)  : 0.0534369" in out
+    assert "known-Delta beta            : 1.17888" in out
 
 
 def test_certify_example_not_certified_exits_1(capsys):
@@ -200,7 +200,7 @@ def test_system_json_with_delta(capsys, tmp_path):
     code, out, err = _run(capsys, "certify", "--system", str(path))
     assert code == 0 and err == ""
     assert f"system file {path}" in out and "(given)" in out
-    assert "certified beta (Theorem 2)  : 7.69231" in out  # (1 - a) / (b c), a = 3/23, delta = 1
+    assert "certified beta (Theorem 2)  : 7.6923\n" in out  # (1 - a) / (b c), a = 3/23, delta = 1
 
 
 def test_system_json_and_npz_with_Delta_agree(capsys, tmp_path):
@@ -354,7 +354,7 @@ def test_installed_console_script(tmp_path):
     proc = subprocess.run(["robust-oco-cert", "certify", "--example", "lai-seiler", "--out",
                            str(cert)], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert "certified beta (Theorem 2)  : 0.053437" in proc.stdout
+    assert "certified beta (Theorem 2)  : 0.0534369" in proc.stdout
     proc = subprocess.run(["robust-oco-cert", "verify", str(cert)], capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.startswith("verified (for the P11 it stores):")

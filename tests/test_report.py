@@ -30,9 +30,9 @@ def test_notebook_reprs(report):
 
     p = Printer()
     report._repr_pretty_(p, False)
-    assert p.out == str(report) and "certified beta (Theorem 2)  : 0.053437" in p.out
+    assert p.out == str(report) and "certified beta (Theorem 2)  : 0.0534369" in p.out
     html = report._repr_html_()
-    assert html.startswith("<table>") and "certified beta" in html and "0.053437" in html
+    assert html.startswith("<table>") and "certified beta" in html and "0.0534369" in html
     cert = report.certificate
     assert isinstance(cert, Certificate)
     assert "<table>" in cert._repr_html_() and "theorem2" in cert._repr_html_()
