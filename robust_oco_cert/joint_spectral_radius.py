@@ -223,7 +223,7 @@ def jsr(
     candidate: Sequence[int] | None = None,
     max_length: int = 16,
     lift: int | None = None,
-    max_vertices: int = 2000,
+    max_vertices: int = 20000,
 ) -> JSRBracket:
     """Bracket the joint spectral radius of a finite set of matrices.
 
