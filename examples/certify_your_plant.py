@@ -13,8 +13,8 @@ uncertainty, paper eq. uncertainty-set). How large may the learned OCO gains be?
 4. ``max_beta`` over a range of ``delta`` (the norm bounds of ``P11`` computed once) gives the
    trade-off curve "how much model error buys how much learning freedom", next to Theorem 1.
 
-Run headless: ``python examples/certify_your_plant.py [DIR]`` (19 s measured on a shared 2-core
-machine at load average 8); writes ``certify_your_plant.png`` into ``DIR`` (default:
+Run headless: ``python examples/certify_your_plant.py [DIR]`` (3 to 4 s measured on a shared
+2-core machine at load average 1); writes ``certify_your_plant.png`` into ``DIR`` (default:
 ``robust_oco_cert_examples`` in the system's temporary directory).
 """
 

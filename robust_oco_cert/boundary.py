@@ -780,8 +780,9 @@ def stability_boundary(
         Nominal plant whose output is its state.
     K : array_like or system
         Baseline controller.
-    uncertainty : system
-        The known ``Δ(z)``.
+    uncertainty : system or array_like
+        The known ``Δ(z)`` (a number or matrix is a static ``Δ``: a known gain, not a bound on
+        ``‖Δ‖``; for a norm bound see :func:`~robust_oco_cert.certify_margin`).
     H : int, optional
         FIR length of the OCO gains.
     estimator : Estimator, optional
