@@ -789,8 +789,10 @@ def stability_boundary(
         ``E(z)`` without feedthrough from ``u`` (default the one-step estimator).
     rtol : float, optional
         Relative bracket width asked for. ``None`` aims at ``1e-6`` and returns the best
-        certified bracket (never raises for want of precision); an explicit ``rtol`` that
-        cannot be met raises :class:`~robust_oco_cert.exceptions.NumericalError`.
+        certified bracket (never raises for want of precision). An explicit ``rtol`` is the
+        widest bracket accepted: a polytope is tried at the tighter of ``rtol`` and ``1e-6``
+        first, and an ``rtol`` that cannot be met raises
+        :class:`~robust_oco_cert.exceptions.NumericalError`.
     lift : int, optional
         Length of the products the quadratic norm is built on after single matrices (default
         the largest ``k ≤ 4`` with ``(2 nw)^{nu k} ≤ 4096``; the inequalities are imposed by
@@ -851,12 +853,15 @@ def stability_boundary(
         b_up, seq = found
         hi = b_up
     got: tuple[PolytopeNorm | QuadraticNorm, float] | None = None
-    aim = want
-    if seq is not None and loop.nz <= HULL_MAX_DIM and loop.n_vertices <= HULL_MAX_MATRICES:
-        b_up, seq, got = _polytope_search(loop, b_up, seq, aim, max_vertices)
-        if got is None and aim < DEFAULT_RTOL:  # too tight to close: the default aim
-            aim = DEFAULT_RTOL
+    # the tighter of rtol and the default aim first (rtol bounds the width; a polytope that
+    # closes gives the tight end at the same cost), then the looser if it did not close
+    aims = tuple(dict.fromkeys((min(want, DEFAULT_RTOL), max(want, DEFAULT_RTOL))))
+    aim = aims[-1]
+    if seq is not None and 1 < loop.nz <= HULL_MAX_DIM and loop.n_vertices <= HULL_MAX_MATRICES:
+        for aim in aims:
             b_up, seq, got = _polytope_search(loop, b_up, seq, aim, max_vertices)
+            if got is not None:
+                break
         hi = b_up
     if seq is not None:
         rate = loop.proven_rate(b_up, seq)

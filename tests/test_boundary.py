@@ -179,3 +179,12 @@ def test_no_witness_below_beta_max_is_said_and_serialises() -> None:
     assert "beta_upper=nan (no witness found)" in repr(b)
     d = json.loads(json.dumps(b.to_dict(), allow_nan=False))
     assert d["beta_upper"] is None and d["width"] == "inf"
+
+
+def test_a_looser_rtol_does_not_loosen_a_closing_polytope() -> None:
+    # rtol bounds the width: the polytope at the default aim closes at the same cost
+    ex = lai_seiler("output")
+    ref = stability_boundary((ex.A, ex.B), ex.K, ex.Delta, lift=1, n_constant=0)
+    for rtol in (1e-3, 10.0):
+        b = stability_boundary((ex.A, ex.B), ex.K, ex.Delta, lift=1, n_constant=0, rtol=rtol)
+        assert b.beta == ref.beta and b.beta_upper == ref.beta_upper and b.width < 1e-5
