@@ -37,7 +37,7 @@ def as_finite_array(value: Any, name: str, *, ndim: int | None = None) -> np.nda
     """Return ``value`` as a float array, raising if it is non-numeric or not finite.
 
     Complex input is rejected (numpy would silently drop the imaginary part), and so are
-    strings (numpy would read ``"1.0"`` as a number) and integers too large for a float
+    booleans, strings (numpy would read ``"1.0"`` as a number) and integers too large for a float
     (``OverflowError`` in numpy). A float64 array is returned as is, without a copy.
     """
     if type(value) is np.ndarray and value.dtype == np.float64:
@@ -47,6 +47,8 @@ def as_finite_array(value: Any, name: str, *, ndim: int | None = None) -> np.nda
             if np.iscomplexobj(value):
                 raise InputError(f"{name} must be real; found complex values")
             raw = np.asarray(value)
+            if raw.dtype.kind == "b":  # True/False read as 1/0 would hide a wrong argument
+                raise InputError(f"{name} must be a real numeric array; found boolean values")
             if raw.dtype.kind in "USVMm":  # text, raw bytes, dates and time spans
                 raise InputError(
                     f"{name} must be a real numeric array; found {raw.dtype.name} values"
@@ -93,7 +95,7 @@ def as_matrix(
 
 
 def _as_real(value: Any, name: str) -> float:
-    if isinstance(value, str | bytes):  # float("10") would read a string as a number
+    if isinstance(value, str | bytes | bool | np.bool_):  # float("10") reads a string, True 1
         raise InputError(f"{name} must be a real number; found {value!r}")
     try:
         out = float(value)

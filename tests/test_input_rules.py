@@ -163,6 +163,14 @@ def test_complex_arrays_are_refused_not_cast() -> None:
         as_finite_array(np.array([[0.9j]]), "x")
 
 
+def test_booleans_are_refused_not_read_as_one_and_zero() -> None:
+    # a JSON system file refuses them too: True for delta or a matrix hides a wrong argument
+    for fn in (lambda: as_finite_array([[True]], "x"), lambda: check_positive(True, "x"),
+               lambda: check_positive(np.bool_(True), "x")):
+        with pytest.raises(InputError, match="x must be a real"):
+            fn()
+
+
 def test_integers_beyond_the_float_range_are_input_errors() -> None:
     for fn in (lambda: as_finite_array([[10**400]], "x"), lambda: check_positive(10**400, "x")):
         with pytest.raises(InputError, match="x must be a real"):
