@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import math
+from decimal import ROUND_CEILING, ROUND_FLOOR, Decimal
 from typing import Any
 
 import numpy as np
@@ -57,15 +58,23 @@ def round_up(x: Any, ulps: int = 4) -> np.ndarray:
 def directed(x: float, digits: int, *, up: bool) -> str:
     """``x`` to ``digits`` significant digits, rounded up or down (not to nearest).
 
-    For printing bounds: a lower end is shown rounded down, an upper end rounded up.
+    For printing bounds: a lower end is shown rounded down, an upper end rounded up. The
+    rounding is done on the exact decimal value of ``x``, so the printed number is never on the
+    wrong side of it.
 
     Examples
     --------
     >>> directed(1.5941754554846561, 10, up=True), directed(1.5941754554846561, 10, up=False)
     ('1.594175456', '1.594175455')
+    >>> directed(0.1, 3, up=True), directed(0.1, 3, up=False)  # 0.1 is 0.1000000000000000055...
+    ('0.101', '0.1')
     """
     if not math.isfinite(x) or x == 0.0:
         return f"{x:.{digits}g}"
-    q = 10.0 ** (math.floor(math.log10(abs(x))) - digits + 1)
-    v = (math.ceil if up else math.floor)(x / q) * q
-    return f"{v:.{digits}g}"
+    exact = Decimal(x)
+    step = Decimal(1).scaleb(exact.adjusted() - digits + 1)
+    v = exact.quantize(step, rounding=ROUND_CEILING if up else ROUND_FLOOR)
+    mantissa, e, exponent = f"{v:.{digits}g}".partition("e")
+    if "." in mantissa:  # trailing zeros dropped, as the float "g" format does
+        mantissa = mantissa.rstrip("0").rstrip(".")
+    return mantissa + e + exponent

@@ -223,3 +223,17 @@ def test_as_plant_output_must_be_the_state() -> None:
         as_plant(V["output_not_state"], "x")
     G = as_plant(([[0.9]], [[0.1]]))
     assert G.C.tolist() == [[1.0]] and G.D.tolist() == [[0.0]]
+
+
+def test_directed_rounding_is_on_the_exact_decimal_value() -> None:
+    # reference: the exact decimal expansion of the double (decimal.Decimal(x))
+    from decimal import Decimal
+
+    from robust_oco_cert.rounding import directed
+
+    rng = np.random.default_rng(11)
+    for x in np.concatenate([rng.uniform(0, 10, 200), 10.0 ** rng.uniform(-300, 300, 200),
+                             [0.1, 0.3, 1.0, 9.9999999, 0.05343695823789156]]):
+        lo, hi = Decimal(directed(float(x), 6, up=False)), Decimal(directed(float(x), 6, up=True))
+        assert lo <= Decimal(float(x)) <= hi
+        assert hi - lo <= Decimal(10) ** (Decimal(float(x)).adjusted() - 5) * 2
