@@ -853,20 +853,20 @@ def stability_boundary(
         b_up, seq = found
         hi = b_up
     got: tuple[PolytopeNorm | QuadraticNorm, float] | None = None
-    # the tighter of rtol and the default aim first (rtol bounds the width; a polytope that
-    # closes gives the tight end at the same cost), then the looser if it did not close
-    aims = tuple(dict.fromkeys((min(want, DEFAULT_RTOL), max(want, DEFAULT_RTOL))))
-    aim = aims[-1]
-    if seq is not None and 1 < loop.nz <= HULL_MAX_DIM and loop.n_vertices <= HULL_MAX_MATRICES:
-        for aim in aims:
+    # a norm just below the witness, at the tighter of rtol and the default aim first (rtol
+    # bounds the width; what certifies there costs no more), then at the looser
+    polytope = seq is not None and 1 < loop.nz <= HULL_MAX_DIM and \
+        loop.n_vertices <= HULL_MAX_MATRICES
+    for aim in dict.fromkeys((min(want, DEFAULT_RTOL), max(want, DEFAULT_RTOL))):
+        if polytope:
             b_up, seq, got = _polytope_search(loop, b_up, seq, aim, max_vertices)
-            if got is not None:
-                break
-        hi = b_up
+            hi = b_up
+        if got is None:
+            got = _certify(loop, hi / (1.0 + aim), 1, lift)
+        if got is not None:
+            break
     if seq is not None:
         rate = loop.proven_rate(b_up, seq)
-    if got is None:
-        got = _certify(loop, hi / (1.0 + aim), 1, lift)
     if got is not None:
         beta, (cert, up) = hi / (1.0 + aim), got
     else:  # bisection between beta = 0 (the stable baseline loop) and the witness
