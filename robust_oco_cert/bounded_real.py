@@ -116,7 +116,7 @@ def kyp_lmi_check(
     ``Wo`` (``p x p``) and ``Wi`` (``m x m``) are symmetric weights (diagonal in this package).
     With ``Wo = I`` and ``Wi = gamma^2 I`` it is the bounded-real inequality of the module
     docstring; with ``Wo = Lambda``, ``Wi = S^{-1} Lambda S^{-1}`` it is the scaled small-gain
-    inequality of :mod:`robust_oco_cert.l2cert`.
+    inequality of :mod:`robust_oco_cert.kyp`.
 
     The matrix is formed in floating point as ``Z' (X Z) + W' (Wo W) - blkdiag(X, Wi)`` with
     ``Z = [A B]``, ``W = [C D]`` and symmetrised. Its exact value differs from the computed one by

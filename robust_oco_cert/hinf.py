@@ -13,8 +13,8 @@ with a matrix ``X = X'`` for which the bounded-real (KYP) inequality ``L(X, gamm
 candidates ``X`` come from are described in :mod:`robust_oco_cert.bounded_real`). Only the
 verification counts, so neither Riccati nor solver error can break the certificate. The bracket
 is widened (the gap doubled) until a certificate verifies. By default the tightest verified
-bracket is returned; if an explicit ``rtol`` needs more, :class:`~robust_oco_cert.NumericalError`
-says which ``rtol`` works.
+bracket is returned; if an explicit ``rtol`` needs more,
+:class:`~robust_oco_cert.exceptions.NumericalError` says which ``rtol`` works.
 
 ``lower`` is the largest ``sigma_max(G(e^{jw}))`` over the frequencies that were evaluated (a
 grid refined around the poles, then the two-step Bruinsma-Steinbuch iteration on the

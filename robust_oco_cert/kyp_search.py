@@ -81,8 +81,9 @@ class L2Search:
     scaled_hinf : HinfBound or None
         H-infinity bracket of the scaled ``P~11``, computed independently of the LMI: its lower
         end must be ``< 1`` (else the certificate is contradicted and
-        :class:`~robust_oco_cert.NumericalError` is raised); its upper end is ``< 1`` too unless
-        the margin at the bisection's end is below the bracket width (``1e-8`` relative).
+        :class:`~robust_oco_cert.exceptions.NumericalError` is raised); its upper end is
+        ``< 1`` too unless the margin at the bisection's end is below the bracket width
+        (``1e-8`` relative).
     scaled_hinf_control : float or None
         python-control's value for the same system.
     independent_agree : bool
@@ -445,7 +446,7 @@ def scaled_norm_l2(
     proven is ``gamma``: the LMI for ``P~11 / gamma`` with the returned D-scales passes the
     solver-free check. The same scaled system is then bracketed independently by
     :func:`~robust_oco_cert.hinf.hinf_norm`: if its certified lower end is ``>= gamma`` the two
-    contradict each other and :class:`~robust_oco_cert.NumericalError` is raised. Its
+    contradict each other and :class:`~robust_oco_cert.exceptions.NumericalError` is raised. Its
     bracket is returned as ``scaled_hinf``. python-control's value is only reported
     (``scaled_hinf_control``, ``independent_agree``). ``gamma_infeasible``, the bottom of the
     bisection bracket, is the SDP's claim and is not checked.

@@ -45,9 +45,9 @@ from its definitions (:func:`~robust_oco_cert.selfcheck.truth.brute_force_rate`)
 may diverge at the certified ``beta`` (or half of it), the witness must diverge in that loop,
 ``verify()`` must accept the bracket and reject a ``beta`` raised above the witness.
 
-A case the toolkit declines with a clean :class:`~robust_oco_cert.HorizonError` or
-:class:`~robust_oco_cert.NumericalError` (lightly damped or very non-normal systems) is counted
-as *declined*, never as a violation; any other exception is an *error* (a finding).
+A case the toolkit declines with a clean :class:`~robust_oco_cert.exceptions.HorizonError` or
+:class:`~robust_oco_cert.exceptions.NumericalError` (lightly damped or very non-normal systems)
+is counted as *declined*, never as a violation; any other exception is an *error* (a finding).
 
 Campaigns accept any :class:`concurrent.futures.Executor` (``executor=``): a process pool here,
 ``distributed.Client(...).get_executor()`` on a Dask cluster. Cases are seeded from

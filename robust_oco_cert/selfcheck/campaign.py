@@ -309,7 +309,7 @@ def run_case(spec: CaseSpec, options: CampaignOptions | None = None) -> CaseResu
     """Generate the case of ``spec`` and run every check of the module docstring on it.
 
     Never raises: a clean :class:`~robust_oco_cert.HorizonError` or
-    :class:`~robust_oco_cert.NumericalError` from the norm computation gives
+    :class:`~robust_oco_cert.exceptions.NumericalError` from the norm computation gives
     ``outcome="declined"``; any other exception gives ``outcome="error"`` with the traceback's
     last line in ``detail``.
     """
