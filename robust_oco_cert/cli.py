@@ -189,8 +189,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     plant, title, needed = _verify_target(args, cert.norm)
     result = cert.verify(against=plant)
     if result and needed is not None and not needed <= cert.delta:
-        print(f"NOT verified for {title}: the certificate covers ||Delta|| <= {cert.delta:.6g}, "
-              f"but {title} needs delta = {needed:.6g}")
+        print(f"NOT verified for {title}: the certificate covers ||Delta|| <= "
+              f"{float(cert.delta)!r}, but {title} needs delta = {float(needed)!r}")
         return EXIT_NOT_CERTIFIED
     if result:
         where = f" for {title}" if plant is not None else " (for the P11 it stores)"

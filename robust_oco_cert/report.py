@@ -104,7 +104,8 @@ class MarginReport:
         })
 
     def __str__(self) -> str:
-        # a certified value is printed rounded down, a bound on what is certifiable rounded up
+        # a certified value is printed rounded down, a bound on what is certifiable rounded up;
+        # delta is both a bound on ||Delta|| and the radius of the guarantee: printed exactly
         def f(x: float, up: bool = False) -> str:
             if x is None or (isinstance(x, float) and math.isnan(x)):
                 return "n/a"
@@ -118,7 +119,7 @@ class MarginReport:
                "induced l-inf norm, Theorem 2 of Lai & Seiler)"),
             _wrap(f"  status                      : {self.status}"
                   + (f" -- {self.reason}" if self.reason else "")),
-            f"  uncertainty bound delta     : {self.delta:.6g}  ({self.delta_source}"
+            f"  uncertainty bound delta     : {float(self.delta)!r}  ({self.delta_source}"
             + ("; H-inf norm)" if l2 else ")"),
         ]
         if l2:
@@ -180,7 +181,7 @@ class MarginReport:
             return "n/a" if math.isnan(x) else directed(float(x), 6, up=up)
 
         rows = [("status", self.status + (f" ({self.reason})" if self.reason else "")),
-                ("norm", self.norm), ("delta", f"{self.delta:.6g} ({self.delta_source})"),
+                ("norm", self.norm), ("delta", f"{float(self.delta)!r} ({self.delta_source})"),
                 ("certified beta", f(self.beta)),
                 ("no certificate above", f(self.beta_upper, up=True)),
                 ("D-scales", ", ".join(f(x) for x in self.d_scales))]

@@ -531,6 +531,9 @@ def test_certify_margin_paper_example_report():
                    "known-Delta beta            : 1.17888",
                    "binding rows                : p[0], w_hat[0]", "D-scales"):
         assert needle in text
+    # delta is printed exactly: it is a bound on ||Delta|| and the radius of the guarantee
+    line = next(s for s in text.splitlines() if "uncertainty bound delta" in s)
+    assert float(line.split(":")[1].split()[0]) == rep.delta
     d = rep.to_dict()
     assert d["status"] == CERTIFIED and d["certificate"]["format"].startswith("robust_oco_cert")
     assert Certificate.from_json(rep.certificate.to_json()).verify()

@@ -139,7 +139,7 @@ def test_out_then_verify(capsys, tmp_path):
 @pytest.mark.parametrize("system, code, needle", [
     ({"A": [[0.9]], "B": [[0.1]], "K": [[0.15]], "delta": 7.0}, 0, "verified for system file"),
     ({"A": [[0.9]], "B": [[0.1]], "K": [[0.15]], "delta": 8.0}, 1,
-     "the certificate covers ||Delta|| <= 7.32732, but"),
+     "the certificate covers ||Delta|| <= 7.32732343256673, but"),
     ({"A": [[0.9]], "B": [[0.1]], "K": [[0.15]], "Delta_A": [[0.5]], "Delta_B": [[1.0]],
       "Delta_C": [[0.1]], "Delta_D": [[0.0]]}, 0, "verified for system file"),
     ({"A": [[0.95]], "B": [[0.1]], "K": [[0.15]], "delta": 7.0}, 1, "recomputed from your P11"),
