@@ -35,6 +35,7 @@ References
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -69,6 +70,9 @@ DEFAULT_RTOL = 1e-9
 _MAX_CERT_ATTEMPTS = 48
 #: Number of (smallest) gaps at which the SDP candidate is tried when Riccati's does not verify.
 _SDP_ATTEMPTS = 3
+#: Most states for which the SDP candidate is tried: its cvxpy problem takes about 6 s and
+#: 0.4 GB at 48 states, 200 s and 3.4 GB at 100 (2-core machine).
+SDP_MAX_STATES = 48
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,15 +195,22 @@ def frequency_response_sigma(sys: Any, omegas: Any) -> np.ndarray:
     """
     G = as_system(sys, "sys")
     w = np.atleast_1d(np.asarray(omegas, dtype=float))
-    return _sigma(G, w)[0]
+    return _sigma(G, w)
 
 
-def _sigma(G: DiscreteSystem, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``sigma_max(G(e^{jw}))`` and the computed ``kappa(e^{jw} I - A)`` for each ``w``."""
+#: Complex entries of ``e^{jw} I - A`` formed at once (the frequencies are taken in chunks).
+_SIGMA_CHUNK_ENTRIES = 2**22
+
+
+def _sigma(G: DiscreteSystem, w: np.ndarray) -> np.ndarray:
+    """``sigma_max(G(e^{jw}))`` for each ``w`` (``inf`` at a pole), in chunks of frequencies."""
     n = G.nstates
     if n == 0:
         s0 = float(np.linalg.norm(G.D, 2)) if G.D.size else 0.0
-        return np.full(w.shape, s0), np.ones(w.shape)
+        return np.full(w.shape, s0)
+    step = max(1, _SIGMA_CHUNK_ENTRIES // (n * n))
+    if w.size > step:
+        return np.concatenate([_sigma(G, w[i : i + step]) for i in range(0, w.size, step)])
     z = np.exp(1j * w)
     Mz = z[:, None, None] * np.eye(n)[None] - G.A[None]
     with np.errstate(all="ignore"):
@@ -207,17 +218,18 @@ def _sigma(G: DiscreteSystem, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             Xz = np.linalg.solve(Mz, np.broadcast_to(G.B.astype(complex), (w.size, n, G.ninputs)))
         except np.linalg.LinAlgError:  # a pole on the grid: evaluate one by one
             if w.size == 1:
-                return np.full(1, np.inf), np.full(1, np.inf)
-            out, kap = np.empty(w.shape), np.empty(w.shape)
-            for i in range(w.size):
-                si, ki = _sigma(G, w[i : i + 1])
-                out[i], kap[i] = si[0], ki[0]
-            return out, kap
+                return np.full(1, np.inf)
+            return np.concatenate([_sigma(G, w[i : i + 1]) for i in range(w.size)])
         Hz = G.C[None] @ Xz + G.D[None]
         s = np.linalg.svd(Hz, compute_uv=False)[:, 0]
-        kap = np.linalg.cond(Mz)
-    s = np.where(np.isfinite(s), s, np.inf)
-    return s, np.where(np.isfinite(kap), kap, np.inf)
+    return np.where(np.isfinite(s), s, np.inf)
+
+
+def _kappa(G: DiscreteSystem, w: float) -> float:
+    """Return the computed condition number ``kappa(e^{jw} I - A)`` (``inf`` if singular)."""
+    with np.errstate(all="ignore"):
+        k = float(np.linalg.cond(np.exp(1j * w) * np.eye(G.nstates) - G.A))
+    return k if math.isfinite(k) else math.inf
 
 
 def _initial_grid(G: DiscreteSystem) -> np.ndarray:
@@ -288,13 +300,15 @@ class _Peak:
         self.G, self.best, self.w, self.kappa, self.count = G, -1.0, 0.0, 1.0, 0
 
     def eval(self, w: np.ndarray) -> np.ndarray:
-        s, kap = _sigma(self.G, np.atleast_1d(w))
+        w = np.atleast_1d(w)
+        s = _sigma(self.G, w)
         self.count += s.size
         finite = np.isfinite(s)
         if np.any(finite):
             i = int(np.argmax(np.where(finite, s, -1.0)))
-            if s[i] > self.best:
-                self.best, self.w, self.kappa = float(s[i]), float(w[i]), float(kap[i])
+            if s[i] > self.best:  # the condition number is needed at the best point only
+                self.best, self.w = float(s[i]), float(w[i])
+                self.kappa = _kappa(self.G, self.w) if self.G.nstates else 1.0
         return s
 
     def lower(self) -> float:
@@ -388,7 +402,7 @@ def hinf_norm(sys: Any, *, rtol: float | None = None) -> HinfBound:
     lb = pk.lower()
     # size of the state response, for the perturbation eps of the Riccati equation
     Gx = DiscreteSystem(G.A, G.B, np.eye(G.nstates), np.zeros((G.nstates, G.ninputs)))
-    hx = max(float(np.max(_sigma(Gx, _initial_grid(G))[0])), 1e-300)
+    hx = max(float(np.max(_sigma(Gx, _initial_grid(G)))), 1e-300)
     scale = max(lb, float(np.linalg.norm(G.D, 2)), np.finfo(float).tiny)
     gap0 = max(0.2 * target, 64.0 * UNIT_ROUNDOFF) * scale
 
@@ -416,7 +430,8 @@ def hinf_norm(sys: Any, *, rtol: float | None = None) -> HinfBound:
         if found is not None:
             k_ric = k
             break
-    if k_ric != 0:  # the SDP candidate at the smallest gaps (all of them if Riccati never did)
+    sdp_ok = G.nstates <= SDP_MAX_STATES
+    if k_ric != 0 and sdp_ok:  # the SDP candidate at the smallest gaps (all if Riccati never did)
         for k in range(_MAX_CERT_ATTEMPTS if k_ric is None else min(_SDP_ATTEMPTS, k_ric)):
             sdp = attempt(k, "SDP")
             if sdp is not None:
@@ -426,7 +441,9 @@ def hinf_norm(sys: Any, *, rtol: float | None = None) -> HinfBound:
         raise NumericalError(
             f"no bounded-real certificate could be verified up to gamma = "
             f"{lb + gap0 * 2.0**_MAX_CERT_ATTEMPTS:.6g} (lower bound {lb:.10g}); the system may "
-            f"be too ill-conditioned"
+            "be too ill-conditioned"
+            + ("" if sdp_ok else f" (the SDP candidate is not tried above {SDP_MAX_STATES} "
+                                 f"states; this system has {G.nstates})")
         )
     gamma, X, chk = found
     if rtol is not None and gamma - lb > rtol * gamma:

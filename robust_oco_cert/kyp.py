@@ -57,7 +57,7 @@ from ._json import from_json_float, jsonable
 from ._solvers import ProblemCache, solve
 from ._validation import read_only
 from .bounded_real import KYPCheck, kyp_lmi_check
-from .exceptions import NumericalError, SolverError
+from .exceptions import InputError, NumericalError, SolverError
 from .hinf import HinfBound, control_hinf_norm, hinf_norm
 from .rounding import round_up
 from .structure import Structure
@@ -120,6 +120,11 @@ def _key(P: DiscreteSystem, row_of: np.ndarray, col_of: np.ndarray, k: int) -> t
 
 #: The LMI problems, one per ``(P11, blocks)``, solved under one lock.
 _LMI_PROBLEMS = ProblemCache(_lmi_problem)
+
+#: Most states of ``P11`` for which the KYP LMI is built: ``certify_margin(norm="l2")``, a
+#: bisection of 20 to 30 solves, took 10 s at 16 states and 190 s at 48 (2-core machine); the
+#: solve time grows as the fourth to fifth power of the states.
+LMI_MAX_STATES = 48
 
 
 @dataclass(frozen=True, eq=False)
@@ -270,6 +275,12 @@ def solve_lmi(st: Structure, scales: np.ndarray, solver: str, counter: list[int]
     """Solve the LMI at ``scales`` (cached problem) and check the answer without the solver."""
     import cvxpy as cp
 
+    if st.P11.nstates > LMI_MAX_STATES:
+        raise InputError(
+            f"the l2 certificate solves a KYP LMI in the states of P11; it has "
+            f"{st.P11.nstates}, at most {LMI_MAX_STATES} are handled (the SDP grows as the "
+            "fourth to fifth power of the states); use the induced l-inf norm (norm='linf')"
+        )
     P, row_of, col_of, active = _reduce(st, scales)
     s = scales[active]
     fail = LMIAttempt(False, -math.inf, None, None, None, P, row_of, col_of, scales)

@@ -15,6 +15,7 @@ from .certificate import CERTIFIED, Certificate, html_table
 from .dscales import DEFAULT_STRICTNESS
 from .exceptions import InputError, NumericalError, SolverError, UnstableSystemError
 from .hinf import hinf_norm
+from .kyp import LMI_MAX_STATES
 from .lft import Estimator, Interconnection, build_lft
 from .norms import NormBound, linf_induced_norm
 from .rounding import directed
@@ -189,7 +190,7 @@ class MarginReport:
             rows.append(("known-Delta beta", f(self.known_delta.beta)))
         return html_table("robust_oco_cert margin report", rows)
 
-    def plot(self, ax: Any = None, *, norms: Sequence[str] = NORMS, points: int = 40,
+    def plot(self, ax: Any = None, *, norms: Sequence[str] | None = None, points: int = 40,
              l2_points: int = 8) -> Any:
         """Plot the margin curve: the largest certified ``beta`` for each ``delta``.
 
@@ -205,8 +206,10 @@ class MarginReport:
         ----------
         ax : matplotlib Axes, optional
             Where to draw; default a new figure.
-        norms : sequence of {"linf", "l2"}
-            The curves to draw.
+        norms : sequence of {"linf", "l2"}, optional
+            The curves to draw (default both, or l-inf only when ``P11`` has more states than
+            the l2 certificate handles, :data:`robust_oco_cert.kyp.LMI_MAX_STATES`; the plot
+            then says so).
         points, l2_points : int
             Number of ``delta`` values of the l-inf and l2 curves.
 
@@ -216,8 +219,17 @@ class MarginReport:
         """
         import matplotlib.pyplot as plt
 
+        too_big = self.lft.P11.nstates > LMI_MAX_STATES
+        omitted = norms is None and too_big
+        if norms is None:
+            norms = ("linf",) if too_big else NORMS
         for n in norms:
             check_options(n, "norms", NORMS)
+        if "l2" in norms and too_big:
+            raise InputError(
+                f"norms: the l2 curve solves a KYP LMI in the {self.lft.P11.nstates} states of "
+                f"P11, at most {LMI_MAX_STATES} are handled; use norms=('linf',)"
+            )
         points = check_count(points, "points", minimum=2, maximum=10_000)
         l2_points = check_count(l2_points, "l2_points", minimum=2, maximum=1_000)
         if ax is None:
@@ -245,8 +257,11 @@ class MarginReport:
                     betas.append(math.nan)
                     continue
                 betas.append(r.beta if r.certified else math.nan)
-            label = "l-inf (Theorem 2)" if n == "linf" else "l2 (KYP LMI)"
-            ax.plot(deltas, betas, color=colors[n], label=f"certified beta, {label}")
+            if n == "linf":
+                ax.plot(deltas, betas, color=colors[n], label="certified beta, l-inf (Theorem 2)")
+            else:  # few points: markers only, a line between them would not be certified
+                ax.plot(deltas, betas, "o", ms=4, color=colors[n],
+                        label="certified beta, l2 (KYP LMI)")
         if self.certified and self.norm in norms:
             ax.plot([self.delta], [self.beta], "o", color=colors[self.norm],
                     label=f"this report ({self.norm}): beta = {directed(self.beta, 4, up=False)}")
@@ -259,6 +274,9 @@ class MarginReport:
         ax.set_yscale("log")
         ax.set_xlim(left=0.0)
         ax.grid(True, which="both", alpha=0.3)
+        if omitted:
+            ax.text(0.02, 0.02, f"l2 not drawn: P11 has {self.lft.P11.nstates} states "
+                    f"(> {LMI_MAX_STATES})", transform=ax.transAxes, fontsize=8)
         ax.legend(fontsize=8)
         ax.set_title("Certified margin: beta versus delta")
         return ax

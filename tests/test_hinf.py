@@ -310,3 +310,37 @@ def test_control_wrapper_warns_nothing_for_stable_systems():
 def test_frequency_response_at_a_pole_is_inf():
     s = frequency_response_sigma(first_order(1.0, 1.0), [0.0, np.pi])
     assert np.isinf(s[0]) and s[1] == pytest.approx(0.5)
+
+
+# ------------------------------------------------------------------------- large systems
+
+
+def test_frequency_response_in_chunks_equals_the_response_at_once(monkeypatch):
+    import robust_oco_cert.hinf as hinf
+
+    G = random_stable(np.random.default_rng(7), 6, 2, 3, 0.9, True)
+    w = np.linspace(0.0, np.pi, 101)
+    whole = frequency_response_sigma(G, w)
+    monkeypatch.setattr(hinf, "_SIGMA_CHUNK_ENTRIES", 36 * 7)  # 7 frequencies per chunk
+    np.testing.assert_array_equal(frequency_response_sigma(G, w), whole)
+    # reference: the largest singular value of C (zI - A)^-1 B + D, one frequency at a time
+    ref = [np.linalg.svd(G.C @ np.linalg.solve(np.exp(1j * x) * np.eye(6) - G.A, G.B) + G.D,
+                         compute_uv=False)[0] for x in w]
+    np.testing.assert_allclose(whole, ref, rtol=1e-12)
+
+
+def test_above_the_sdp_size_the_riccati_certificate_is_kept(monkeypatch):
+    import robust_oco_cert.hinf as hinf
+
+    # a lightly damped system whose first Riccati certificate needs a wider gap, so that the
+    # SDP candidate would be tried at the smaller gaps (seed 0: once)
+    G = random_stable(np.random.default_rng(0), 6, 1, 1, 0.999, False)
+    monkeypatch.setattr(hinf, "SDP_MAX_STATES", 5)
+
+    def no_sdp(*args, **kwargs):
+        raise AssertionError("the SDP candidate was tried above SDP_MAX_STATES")
+
+    monkeypatch.setattr(hinf, "sdp_candidate", no_sdp)
+    hb = hinf_norm(G)
+    assert "Riccati" in hb.method and hb.lower <= control_hinf_norm(G) * (1 + REF_SLACK) \
+        <= hb.upper * (1 + 2 * REF_SLACK)

@@ -9,7 +9,8 @@ import sys
 import matplotlib
 import pytest
 
-from robust_oco_cert import Certificate, certify_margin, lai_seiler, max_beta
+from robust_oco_cert import Certificate, certify_margin, flexible_structure, lai_seiler, max_beta
+from robust_oco_cert.kyp import LMI_MAX_STATES
 
 matplotlib.use("Agg")
 
@@ -65,6 +66,36 @@ def test_plot_rejects_an_unknown_norm(report):
 
     with pytest.raises(InputError, match="norms must be one of"):
         report.plot(norms=("l1",))
+
+
+@pytest.fixture(scope="module")
+def field_report():
+    # 40 modes: P11 has 160 states, more than the l2 certificate's LMI handles
+    fs = flexible_structure(40, n_inputs=1, seed=1)
+    return certify_margin(fs.plant, fs.K, delta=0.05)
+
+
+def test_default_plot_of_a_large_plant_draws_l_inf_and_says_why_not_l2(field_report):
+    import matplotlib.pyplot as plt
+
+    assert field_report.lft.P11.nstates > LMI_MAX_STATES
+    try:
+        ax = field_report.plot(points=6)
+        labels = [ln.get_label() for ln in ax.get_lines()]
+        assert any("l-inf" in lab for lab in labels) and not any("l2" in lab for lab in labels)
+        assert any("l2 not drawn" in tx.get_text() for tx in ax.texts)
+    finally:
+        plt.close("all")
+
+
+def test_l2_on_a_large_plant_is_refused_early(field_report):
+    from robust_oco_cert import InputError
+
+    with pytest.raises(InputError, match="norms: the l2 curve"):
+        field_report.plot(norms=("linf", "l2"))
+    fs = flexible_structure(40, n_inputs=1, seed=1)
+    with pytest.raises(InputError, match=f"at most {LMI_MAX_STATES} are handled"):
+        certify_margin(fs.plant, fs.K, delta=0.05, norm="l2")
 
 
 def test_python_dash_m_runs_the_cli():
