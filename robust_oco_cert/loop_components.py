@@ -254,13 +254,34 @@ class Baseline:
         return {"static": self.is_static, **matrix_dict(A=S.A, B=S.B, C=S.C, D=S.D)}
 
 
+def _one_d_gain(K: Any, nx: int, nu: int) -> Any:
+    """Read a 1-D static ``K`` as the row of a one-input or the column of a one-state plant."""
+    if not isinstance(K, (list, np.ndarray)):
+        return K
+    try:
+        k = np.asarray(K)
+    except ValueError:  # a ragged list: as_system names it
+        return K
+    if k.ndim != 1:
+        return K
+    if nu == 1 and k.size == nx:
+        return k.reshape(1, nx)
+    if nx == 1 and k.size == nu:
+        return k.reshape(nu, 1)
+    raise DimensionError(
+        f"K is 1-D with {k.size} entries; give the {nu} x {nx} gain (nu x nx) as a 2-D array "
+        "(a 1-D K is read as the row of a one-input plant or the column of a one-state plant)"
+    )
+
+
 def as_baseline(K: Any, *, nx: int, nu: int) -> Baseline:
     """Interpret ``K`` as the baseline controller of a plant with ``nx`` states and ``nu`` inputs.
 
     Parameters
     ----------
     K : Baseline, array_like or system
-        A static gain (``nu x nx`` matrix; a scalar when ``nx = nu = 1``) giving
+        A static gain (``nu x nx`` matrix; a scalar when ``nx = nu = 1``; a 1-D array is the
+        row of a one-input plant or the column of a one-state plant) giving
         ``u_base = -K x``, or a discrete LTI controller ``K(z)`` in any form :func:`as_system`
         accepts (``DiscreteSystem``, tuple ``(A, B, C, D)``, python-control or scipy discrete
         system), with ``nx`` inputs and ``nu`` outputs, giving ``u_base = -K(z) x``.
@@ -287,7 +308,7 @@ def as_baseline(K: Any, *, nx: int, nu: int) -> Baseline:
     if isinstance(K, Baseline):
         S = K.system
     else:
-        S = as_system(K, "K")
+        S = as_system(_one_d_gain(K, nx, nu), "K")
     if S.ninputs != nx or S.noutputs != nu:
         raise DimensionError(
             f"K must map the nx = {nx} plant states to nu = {nu} inputs (shape {(nu, nx)}); "
@@ -296,6 +317,14 @@ def as_baseline(K: Any, *, nx: int, nu: int) -> Baseline:
             "wrong shape)"
         )
     return K if isinstance(K, Baseline) else Baseline(S)
+
+
+def _looks_discrete(A: np.ndarray) -> bool:
+    """Schur-stable ``A`` with every eigenvalue in the right half-plane: a sampled plant."""
+    if A.size == 0:
+        return False
+    eig = np.linalg.eigvals(A)
+    return bool(np.all(eig.real > 0.0) and np.max(np.abs(eig)) < 1.0)
 
 
 def baseline_loop(A: np.ndarray, B: np.ndarray, base: Baseline) -> np.ndarray:
@@ -320,7 +349,8 @@ def baseline_loop(A: np.ndarray, B: np.ndarray, base: Baseline) -> np.ndarray:
             "K does not stabilise the nominal plant: eigenvalue "
             f"{format_eigenvalue(lam)} of {what} has "
             f"modulus {abs(lam):.12g} >= 1 - {STABILITY_MARGIN:g}"
-            + (continuous_time_hint(A_loop, what) or continuous_time_hint(A, "A"))
+            + ("" if _looks_discrete(A) else
+               continuous_time_hint(A_loop, what) or continuous_time_hint(A, "A"))
         )
     return A_loop
 

@@ -463,7 +463,7 @@ def test_as_baseline_and_repr():
     assert json.loads(json.dumps(b.to_dict()))["D"] == [[0.15]]
     with pytest.raises(DimensionError, match=r"K must map the nx = 2 plant states to nu = 1 "
                                              r"inputs \(shape \(1, 2\)\); found 2 outputs and 1"):
-        as_baseline(np.ones(2), nx=2, nu=1)
+        as_baseline(np.ones((2, 1)), nx=2, nu=1)
 
 
 def test_non_stabilising_static_K_names_eigenvalue():
@@ -695,3 +695,17 @@ def test_sampling_times_must_agree() -> None:
         build_lft(G, K)
     # an unspecified timebase (dt=True) joins any sampling time
     assert closed_loop_with_delta(build_lft(G, ex.K), control.tf([0.1], [1, -0.5], dt=True))
+
+
+def test_a_one_d_gain_is_the_row_of_a_one_input_plant():
+    A, B = np.diag([0.9, 0.5]), np.array([[0.1], [0.2]])
+    row = build_lft((A, B), np.array([0.1, 0.2]))
+    ref = build_lft((A, B), np.array([[0.1, 0.2]]))
+    np.testing.assert_array_equal(row.baseline.gain, ref.baseline.gain)
+    assert row.baseline.gain.shape == (1, 2)
+    # a one-state plant with two inputs: the column
+    col = build_lft((np.array([[0.9]]), np.array([[0.1, 0.2]])), [0.1, 0.2])
+    assert col.baseline.gain.shape == (2, 1)
+    # two states and two inputs: ambiguous, refused with the shape to give
+    with pytest.raises(DimensionError, match="give the 2 x 2 gain"):
+        build_lft((A, np.eye(2)), np.array([0.1, 0.2]))

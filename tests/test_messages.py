@@ -59,6 +59,13 @@ def test_hurwitz_A_gets_a_continuous_time_hint(capsys, tmp_path, A, B, K):
                      r"continuous-time model.*control\.sample_system", err), err
 
 
+def test_a_sampled_plant_with_too_aggressive_a_gain_gets_no_continuous_time_hint(capsys, tmp_path):
+    # A = 0.9 (Schur, right half-plane) and A - B K = -1.6: a discrete plant, K too large
+    code, err = _certify(capsys, tmp_path, {"A": [[0.9]], "B": [[0.1]], "K": [[25.0]],
+                                            "delta": 0.1})
+    assert code == 2 and "eigenvalue -1.6 of A - B K" in err and "Hurwitz" not in err
+
+
 def test_hurwitz_hint_on_an_unstable_system():
     with pytest.raises(UnstableSystemError,
                        match=r"Delta is not stable.*Delta's A is Hurwitz.*cont2discrete"):
