@@ -105,6 +105,10 @@ _GREEDY_STARTS = 2
 _GREEDY_STEPS = 3000
 #: Largest vertex set handled.
 _MAX_VERTICES = 4096
+#: Most loop states handled: the extremal-norm SDPs grow fast with the states (loops of a
+#: flexible structure, 2-core machine: 32 states and 32 vertex gains took 64 s and 1.1 GB; 48
+#: states had used 6.6 GB and five minutes when stopped).
+MAX_LOOP_STATES = 32
 #: Default length of the lifted products (at most this, and at most this many products).
 _DEFAULT_LIFT = 4
 _LIFT_PRODUCTS = 4096
@@ -817,7 +821,8 @@ def stability_boundary(
     Raises
     ------
     InputError
-        On invalid arguments, or an estimator with feedthrough from ``u``.
+        On invalid arguments, an estimator with feedthrough from ``u``, or a loop of more than
+        :data:`MAX_LOOP_STATES` states.
     UnstableSystemError
         If the baseline does not stabilise the true plant.
     NumericalError
@@ -830,6 +835,12 @@ def stability_boundary(
     n_constant = check_count(n_constant, "n_constant", minimum=0, maximum=10**6)
     T = check_count(T, "T", minimum=1, maximum=10**7)
     loop = switched_loop(plant, K, uncertainty, H=H, estimator=estimator)
+    if loop.nz > MAX_LOOP_STATES:
+        raise InputError(
+            f"the switched loop has {loop.nz} states; stability_boundary handles at most "
+            f"{MAX_LOOP_STATES} (its extremal-norm SDPs grow fast with the states); for a "
+            "certified beta of a large plant use certify_margin or known_delta_beta"
+        )
     if loop.n_vertices > _MAX_VERTICES:
         raise InputError(
             f"the gain polytope has (2 nx H)^nu = {loop.n_vertices} vertices; at most "

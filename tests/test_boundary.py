@@ -188,3 +188,13 @@ def test_a_looser_rtol_does_not_loosen_a_closing_polytope() -> None:
     for rtol in (1e-3, 10.0):
         b = stability_boundary((ex.A, ex.B), ex.K, ex.Delta, lift=1, n_constant=0, rtol=rtol)
         assert b.beta == ref.beta and b.beta_upper == ref.beta_upper and b.width < 1e-5
+
+
+def test_a_loop_beyond_the_state_limit_is_refused_early():
+    from robust_oco_cert import flexible_structure
+    from robust_oco_cert.boundary import MAX_LOOP_STATES
+
+    fs = flexible_structure(9, n_inputs=1, seed=1)  # 18 plant states, 36 in the loop
+    with pytest.raises(InputError, match=f"has 36 states; stability_boundary handles at most "
+                                         f"{MAX_LOOP_STATES}"):
+        stability_boundary(fs.plant, fs.K, 0.05)
