@@ -34,7 +34,7 @@ from .exceptions import CertificateFormatError
 from .kyp import LMIData
 from .lft import Interconnection
 from .norms import linf_induced_norm
-from .rounding import gamma_n
+from .rounding import directed, gamma_n
 from .structured_linf import scaled_linf_norm
 from .systems import DiscreteSystem, as_system
 
@@ -343,11 +343,13 @@ class Certificate:
             raise CertificateFormatError(f"malformed certificate: {exc!r}") from exc
 
     def __repr__(self) -> str:
+        # beta rounded down and the norm bound up (claims kept true); delta exactly
         d = self.d_scales
         return (
-            f"Certificate({self.status}, {self.norm}, {self.theorem}, delta={self.delta:.6g}, "
-            f"beta={self.beta:.6g}, ||P~11|| <= {self.scaled_norm_upper:.9g}, "
-            f"d/d_M={[round(x / d[-1], 6) for x in d[:-1]]})"
+            f"Certificate({self.status}, {self.norm}, {self.theorem}, "
+            f"delta={float(self.delta)!r}, beta={directed(self.beta, 6, up=False)}, "
+            f"||P~11|| <= {directed(self.scaled_norm_upper, 9, up=True)}, "
+            f"D-scales d/d_M={[round(x / d[-1], 6) for x in d[:-1]]})"
         )
 
     def _repr_pretty_(self, p: Any, cycle: bool) -> None:

@@ -531,6 +531,10 @@ def test_certify_margin_paper_example_report():
                    "known-Delta beta            : 1.17888",
                    "binding rows                : p[0], w_hat[0]", "D-scales"):
         assert needle in text
+    # the certificate's repr: beta rounded down, the norm bound up, delta exactly
+    r = repr(rep.certificate)
+    assert "beta=0.0534369," in r and "||P~11|| <= 0.999999999," in r
+    assert f"delta={rep.delta!r}," in r and rep.certificate.beta > 0.0534369
     # delta is printed exactly: it is a bound on ||Delta|| and the radius of the guarantee
     line = next(s for s in text.splitlines() if "uncertainty bound delta" in s)
     assert float(line.split(":")[1].split()[0]) == rep.delta
