@@ -45,7 +45,7 @@ import numpy as np
 from ._validation import check_positive, read_only
 from .bounded_real import KYPCheck, kyp_lmi_check, riccati_candidates, sdp_candidate
 from .exceptions import InputError, NumericalError
-from .rounding import UNIT_ROUNDOFF
+from .rounding import UNIT_ROUNDOFF, directed
 from .systems import DiscreteSystem, as_system
 
 __all__ = [
@@ -145,7 +145,8 @@ class HinfBound:
 
     def __repr__(self) -> str:
         return (
-            f"HinfBound(lower={self.lower:.10g}, upper={self.upper:.10g}, "
+            f"HinfBound(lower={directed(self.lower, 10, up=False)}, "
+            f"upper={directed(self.upper, 10, up=True)}, "
             f"peak_frequency={self.peak_frequency:.6g}, gap={self.gap:.3g})"
         )
 

@@ -53,7 +53,7 @@ from ._validation import check_nonnegative, check_options, check_positive
 from .exceptions import HorizonError, InputError, NumericalError
 from .impulse_sums import BlockedSums, SumsState, choose_block, finite_sums
 from .modal_sums import MODAL_MIN_STATES, modal_sums
-from .rounding import gamma_n
+from .rounding import directed, gamma_n
 from .systems import STABILITY_MARGIN, DiscreteSystem, as_system, eigenvalues
 
 __all__ = ["NormBound", "linf_induced_norm", "DEFAULT_RTOL"]
@@ -143,7 +143,8 @@ class NormBound:
 
     def __repr__(self) -> str:
         return (
-            f"NormBound(lower={self.lower:.12g}, upper={self.upper:.12g}, "
+            f"NormBound(lower={directed(self.lower, 12, up=False)}, "
+            f"upper={directed(self.upper, 12, up=True)}, "
             f"gap={self.gap:.3g}, horizon={self.horizon}, shape={self.entrywise_upper.shape})"
         )
 
