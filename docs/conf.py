@@ -185,6 +185,35 @@ def _insert_other_api(app, docname, source):  # noqa: ANN001
         source[0] = source[0].replace(OTHER_API_MARKER, block)
 
 
+def _reexported(target: str) -> str | None:
+    """Return the documented name of a re-exported object linked by module path or short name."""
+    parts = target.split(".")
+    if parts[0] in robust_oco_cert.__all__:  # a short name, in a page of another module
+        return f"robust_oco_cert.{target}"
+    if len(parts) < 3 or parts[0] != "robust_oco_cert" or parts[-1] not in robust_oco_cert.__all__:
+        return None
+    import importlib
+
+    try:
+        obj = getattr(importlib.import_module(".".join(parts[:-1])), parts[-1])
+    except (ImportError, AttributeError):
+        return None
+    return f"robust_oco_cert.{parts[-1]}" if obj is getattr(robust_oco_cert, parts[-1]) else None
+
+
+def _resolve_reexported(app, env, node, contnode):  # noqa: ANN001
+    # a link to a re-exported name by its module path (robust_oco_cert.systems.as_plant) points
+    # at the page of the documented name (robust_oco_cert.as_plant)
+    if node.get("refdomain") != "py":
+        return None
+    target = _reexported(node.get("reftarget", ""))
+    if target is None:
+        return None
+    py = env.get_domain("py")
+    return py.resolve_xref(env, node["refdoc"], app.builder, node["reftype"], target, node,
+                           contnode)
+
+
 def _outdated(app, env, added, changed, removed):  # noqa: ANN001
     # a page added or removed changes the front page's topics; a new public name changes api
     return ["index", "api"] if (added or removed) else []
@@ -194,4 +223,5 @@ def setup(app):  # noqa: ANN001, D103
     app.connect("source-read", _insert_topics)
     app.connect("source-read", _insert_other_api)
     app.connect("env-get-outdated", _outdated)
+    app.connect("missing-reference", _resolve_reexported)
     return {"parallel_read_safe": True}
