@@ -150,6 +150,9 @@ class SafetyFilter:
         self.form = check_options(form, "form", FILTER_FORMS)
         if norm == "l2" and form == "cvxpy":
             raise InputError("form='cvxpy' solves the l-inf filter only; use norm='linf'")
+        #: The certificate the filter was built from (:meth:`from_certificate`), else ``None``;
+        #: :meth:`wrap` checks that it holds for the wrapped controller's plant.
+        self.certificate: Any = None
 
     @classmethod
     def from_certificate(
@@ -160,6 +163,9 @@ class SafetyFilter:
         ℓ∞ certificates: ``‖M_t‖_{∞→∞} ≤ β`` (any ``H``, which must then be given); ℓ2
         certificates: ``‖M_t‖_2 ≤ β_2/sqrt(H)`` with the certificate's ``H``. Read by
         :func:`robust_oco_cert.projections.constraint_from_certificate`.
+
+        The certificate is kept: :meth:`wrap` checks that it holds for the plant of the
+        controller it wraps.
 
         Raises
         ------
@@ -176,12 +182,20 @@ class SafetyFilter:
         beta, norm, H_ = constraint_from_certificate(cert, H=H)
         if H_ is None:
             raise InputError("H is required with an l-inf certificate (it holds for any H)")
-        return cls(beta, H_, norm=norm, form=form)
+        out = cls(beta, H_, norm=norm, form=form)
+        out.certificate = cert
+        return out
 
     def replace(self, **changes: Any) -> SafetyFilter:
-        """Return a copy with some parameters changed (``beta``, ``H``, ``norm``, ``form``)."""
+        """Return a copy with some parameters changed (``beta``, ``H``, ``norm``, ``form``).
+
+        The certificate is kept only if ``beta``, ``H`` and ``norm`` are unchanged.
+        """
         kw = {"beta": self.beta, "H": self.H, "norm": self.norm, "form": self.form, **changes}
-        return SafetyFilter(kw.pop("beta"), kw.pop("H"), **kw)
+        out = SafetyFilter(kw.pop("beta"), kw.pop("H"), **kw)
+        if (out.beta, out.H, out.norm) == (self.beta, self.H, self.norm):
+            out.certificate = self.certificate
+        return out
 
     def __repr__(self) -> str:
         return (f"SafetyFilter(beta={self.beta:g}, H={self.H}, norm={self.norm!r}, "
@@ -221,6 +235,8 @@ class SafetyFilter:
         DimensionError
             If ``W`` is not a vector of ``M``'s column count, or ``M``'s columns are not a
             multiple of ``H``.
+        InputError
+            If ``M`` or ``W`` has a NaN or infinite entry (a learner that diverged).
         """
         M_ = np.asarray(M, dtype=float)
         W_ = np.asarray(W, dtype=float).reshape(-1)
@@ -229,6 +245,9 @@ class SafetyFilter:
                 f"M must have shape (nu, nx*H) with H = {self.H} and W shape (nx*H,); found "
                 f"M {M_.shape}, W {W_.shape}"
             )
+        for name, x in (("M (the proposed coefficients)", M_), ("W (the window)", W_)):
+            if not np.isfinite(x).all():
+                raise InputError(f"{name} has a NaN or infinite entry; nothing to filter")
         u_hat = M_ @ W_
         if self.form == "cvxpy":
             gains = _solve_cvxpy(M_, W_, u_hat, self.beta)
@@ -281,8 +300,39 @@ class SafetyFilter:
         return out
 
     def wrap(self, controller: DisturbanceController) -> FilteredController:
-        """Return the controller with this filter between its proposals and the plant."""
+        """Return the controller with this filter between its proposals and the plant.
+
+        Raises
+        ------
+        InputError
+            If the filter's certificate does not hold for the controller's nominal plant (a
+            :class:`~robust_oco_cert.Certificate` is verified against it; a known-Delta result,
+            which stores no plant, is checked for the plant's size only).
+        """
         return FilteredController(controller, self)
+
+    def check_plant(self, controller: DisturbanceController) -> None:
+        """Raise :class:`InputError` if the certificate does not hold for ``controller``'s plant."""
+        cert = getattr(self.certificate, "certificate", self.certificate)  # a BetaResult's
+        if cert is None:
+            return
+        from .certificate import Certificate
+        from .lft import build_lft
+
+        if isinstance(cert, Certificate):
+            lft = build_lft((controller.A, controller.B), controller.baseline,
+                            estimator=controller.estimator)
+            v = cert.verify(against=lft)
+            if not v:
+                raise InputError(f"cert does not hold for the controller's plant: {v.reason}")
+            return
+        bound = getattr(cert, "norm_bound", None)  # KnownDeltaResult: T is nx x nu
+        shape = getattr(getattr(bound, "entrywise_upper", None), "shape", None)
+        if shape is not None and tuple(shape) != (controller.nx, controller.nu):
+            raise InputError(
+                f"cert is for a plant with nx = {shape[0]} states and nu = {shape[1]} inputs; "
+                f"the controller's has nx = {controller.nx} and nu = {controller.nu}"
+            )
 
 
 class FilteredController:
@@ -312,6 +362,7 @@ class FilteredController:
                 f"the filter is for H = {safety_filter.H} but the controller has H = "
                 f"{controller.H}"
             )
+        safety_filter.check_plant(controller)
         self.controller, self.safety_filter = controller, safety_filter
         self.A, self.B = controller.A, controller.B
         self.H, self.nx, self.nu = controller.H, controller.nx, controller.nu

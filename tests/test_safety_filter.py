@@ -141,3 +141,49 @@ def test_filter_input_errors():
 
     with pytest.raises(DimensionError, match="M must have shape"):
         SafetyFilter(1.0, 2).filter(np.ones((1, 3)), np.ones(3))
+
+
+# ---------------------------------------------------------------------------------------------
+# the certificate must be for the wrapped controller's plant
+
+
+def test_a_certificate_for_another_plant_is_refused_at_wrap():
+    from robust_oco_cert import certify_margin
+
+    ex = lai_seiler("output")
+    rep = certify_margin(ex.plant, ex.K, uncertainty=ex.Delta)
+    A = np.array([[0.6, 0.2, 0.0], [0.0, 0.5, 0.3], [0.1, 0.0, 0.4]])
+    B = 0.3 * np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5]])
+    other = RLSController((A, B), np.zeros((2, 3)), H=3)
+    for cert in (rep.certificate, rep):  # the certificate, and a report that holds one
+        with pytest.raises(InputError, match="cert does not hold for the controller's plant"):
+            SafetyFilter.from_certificate(cert, H=3).wrap(other)
+    with pytest.raises(InputError, match="cert is for a plant with nx = 1 states"):
+        SafetyFilter.from_certificate(rep.known_delta, H=3).wrap(other)
+    # the plant it was computed for is accepted, and a copy with another form keeps the check
+    own = RLSController(ex.plant, ex.K, H=3)
+    f = SafetyFilter.from_certificate(rep.certificate, H=3)
+    assert f.wrap(own).beta == rep.beta
+    assert f.replace(form="saturation").certificate is rep.certificate
+    assert f.replace(beta=1.0).certificate is None  # another beta: no longer the certificate's
+
+
+def test_a_certificate_whose_claim_fails_for_the_plant_is_refused():
+    from robust_oco_cert import certify_margin
+
+    # same sizes, different plant: the claim (delta, beta) is checked for the controller's P11
+    a = certify_margin((0.9, 0.1), 0.15, delta=1.0)
+    assert a.certified
+    other = RLSController((0.99, 0.1), 0.15, H=2)  # closer to instability: smaller margin
+    bad = certify_margin((0.99, 0.1), 0.15, delta=1.0)
+    assert bad.beta < a.beta
+    with pytest.raises(InputError, match="recomputed from your P11"):
+        SafetyFilter.from_certificate(a.certificate, H=2).wrap(other)
+
+
+def test_non_finite_proposals_and_windows_are_refused():
+    f = SafetyFilter(0.5, H=2)
+    with pytest.raises(InputError, match="M \\(the proposed coefficients\\) has a NaN"):
+        f.filter(np.array([[np.nan, 1.0]]), np.array([1.0, 1.0]))
+    with pytest.raises(InputError, match="W \\(the window\\) has a NaN or infinite"):
+        f.filter(np.array([[0.1, 0.1]]), np.array([np.inf, 1.0]))
