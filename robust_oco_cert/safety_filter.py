@@ -236,7 +236,8 @@ class SafetyFilter:
             If ``W`` is not a vector of ``M``'s column count, or ``M``'s columns are not a
             multiple of ``H``.
         InputError
-            If ``M`` or ``W`` has a NaN or infinite entry (a learner that diverged).
+            If ``M`` or ``W`` has a NaN or infinite entry (a learner that diverged), or the
+            proposed command ``M W`` overflows.
         """
         M_ = np.asarray(M, dtype=float)
         W_ = np.asarray(W, dtype=float).reshape(-1)
@@ -245,10 +246,12 @@ class SafetyFilter:
                 f"M must have shape (nu, nx*H) with H = {self.H} and W shape (nx*H,); found "
                 f"M {M_.shape}, W {W_.shape}"
             )
-        for name, x in (("M (the proposed coefficients)", M_), ("W (the window)", W_)):
-            if not np.isfinite(x).all():
-                raise InputError(f"{name} has a NaN or infinite entry; nothing to filter")
         u_hat = M_ @ W_
+        if not np.isfinite(u_hat).all():  # one check on the hot path: any NaN/inf reaches u_hat
+            bad = [name for name, x in (("M (the proposed coefficients)", M_),
+                                        ("W (the window)", W_)) if not np.isfinite(x).all()]
+            raise InputError(f"{bad[0]} has a NaN or infinite entry; nothing to filter" if bad
+                             else "the proposed command M W overflows; nothing to filter")
         if self.form == "cvxpy":
             gains = _solve_cvxpy(M_, W_, u_hat, self.beta)
             u = gains @ W_
@@ -306,8 +309,9 @@ class SafetyFilter:
         ------
         InputError
             If the filter's certificate does not hold for the controller's nominal plant (a
-            :class:`~robust_oco_cert.Certificate` is verified against it; a known-Delta result,
-            which stores no plant, is checked for the plant's size only).
+            :class:`~robust_oco_cert.Certificate` is verified against it; a weighted certificate
+            and a known-Delta result, which store no plant of the controller's form, are checked
+            for the plant's sizes only).
         """
         return FilteredController(controller, self)
 
@@ -319,19 +323,26 @@ class SafetyFilter:
         from .certificate import Certificate
         from .lft import build_lft
 
-        if isinstance(cert, Certificate):
+        nx, nu = controller.nx, controller.nu
+        if isinstance(cert, Certificate) and not cert.weighted:
             lft = build_lft((controller.A, controller.B), controller.baseline,
                             estimator=controller.estimator)
             v = cert.verify(against=lft)
             if not v:
                 raise InputError(f"cert does not hold for the controller's plant: {v.reason}")
             return
-        bound = getattr(cert, "norm_bound", None)  # KnownDeltaResult: T is nx x nu
-        shape = getattr(getattr(bound, "entrywise_upper", None), "shape", None)
-        if shape is not None and tuple(shape) != (controller.nx, controller.nu):
+        # a weighted certificate holds for the weighted P11 (its weight is not stored with the
+        # controller), a known-Delta result stores no plant: the sizes are checked
+        if isinstance(cert, Certificate):
+            size = (cert.nu, (cert.P11.noutputs - cert.nu) if cert.P11 is not None else nx)
+        else:
+            bound = getattr(cert, "norm_bound", None)  # KnownDeltaResult: T is nx x nu
+            shape = getattr(getattr(bound, "entrywise_upper", None), "shape", None)
+            size = (nu, nx) if shape is None else (int(shape[1]), int(shape[0]))
+        if size != (nu, nx):
             raise InputError(
-                f"cert is for a plant with nx = {shape[0]} states and nu = {shape[1]} inputs; "
-                f"the controller's has nx = {controller.nx} and nu = {controller.nu}"
+                f"cert is for a plant with nx = {size[1]} states and nu = {size[0]} inputs; "
+                f"the controller's has nx = {nx} and nu = {nu}"
             )
 
 

@@ -187,3 +187,22 @@ def test_non_finite_proposals_and_windows_are_refused():
         f.filter(np.array([[np.nan, 1.0]]), np.array([1.0, 1.0]))
     with pytest.raises(InputError, match="W \\(the window\\) has a NaN or infinite"):
         f.filter(np.array([[0.1, 0.1]]), np.array([np.inf, 1.0]))
+
+
+def test_a_weighted_certificate_is_checked_for_the_plant_sizes():
+    # its P11 carries the weight's states, which the controller does not know: sizes only
+    ex = lai_seiler()
+    r = max_beta(ex.lft(), 1.0, weight=([[0.5]], [[1.0]], [[0.5]], [[2.0]]))
+    assert r.certified and r.certificate.weighted
+    assert SafetyFilter.from_certificate(r, H=2).wrap(RLSController(ex.plant, ex.K, H=2)).beta \
+        == r.beta
+    A = np.array([[0.6, 0.2, 0.0], [0.0, 0.5, 0.3], [0.1, 0.0, 0.4]])
+    B = 0.3 * np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5]])
+    with pytest.raises(InputError, match="cert is for a plant with nx = 1 states and nu = 1"):
+        SafetyFilter.from_certificate(r, H=2).wrap(RLSController((A, B), np.zeros((2, 3)), H=2))
+
+
+def test_an_overflowing_command_is_refused():
+    f = SafetyFilter(0.5, H=1)
+    with np.errstate(over="ignore"), pytest.raises(InputError, match="M W overflows"):
+        f.filter(np.array([[1e300, 1e300]]), np.array([1e300, 1e300]))
