@@ -54,11 +54,10 @@ from ._validation import check_count, check_positive, read_only
 from .adversaries import affine_error, window_realization
 from .exceptions import InputError, NumericalError
 from .extremal_norms import (
-    HULL_MAX_DIM,
-    HULL_MAX_MATRICES,
     MAX_LIFT_PRODUCTS,
     PolytopeNorm,
     QuadraticNorm,
+    grown_as_hull,
     hull_polytope,
     quadratic_norm,
 )
@@ -866,8 +865,7 @@ def stability_boundary(
     got: tuple[PolytopeNorm | QuadraticNorm, float] | None = None
     # a norm just below the witness, at the tighter of rtol and the default aim first (rtol
     # bounds the width; what certifies there costs no more), then at the looser
-    polytope = seq is not None and 1 < loop.nz <= HULL_MAX_DIM and \
-        loop.n_vertices <= HULL_MAX_MATRICES
+    polytope = seq is not None and grown_as_hull(loop.nz, loop.n_vertices)
     for aim in dict.fromkeys((min(want, DEFAULT_RTOL), max(want, DEFAULT_RTOL))):
         if polytope:
             b_up, seq, got = _polytope_search(loop, b_up, seq, aim, max_vertices)

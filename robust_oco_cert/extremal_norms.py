@@ -39,7 +39,7 @@ from .matrix_products import (
 from .rounding import UNIT_ROUNDOFF, gamma_n
 
 __all__ = ["QuadraticNorm", "PolytopeNorm", "polytope_norm", "quadratic_norm",
-           "invariant_polytope", "hull_polytope", "quadratic_certificate"]
+           "invariant_polytope", "hull_polytope", "quadratic_certificate", "grown_as_hull"]
 
 #: Relative slack with which an image counts as inside the polytope (enters the bound).
 _INSIDE_TOL = 1e-10
@@ -48,6 +48,16 @@ _INSIDE_TOL = 1e-10
 HULL_MAX_DIM = 4
 #: Largest number of matrices for which the polytope is grown as a convex hull.
 HULL_MAX_MATRICES = 8
+
+
+def grown_as_hull(n: int, m: int) -> bool:
+    """Whether the polytope of ``m`` matrices of size ``n`` is grown as a convex hull.
+
+    Qhull needs two dimensions and is fast up to ``HULL_MAX_DIM`` dimensions and
+    ``HULL_MAX_MATRICES`` matrices; otherwise the polytope is grown by LPs.
+    """
+    return 1 < n <= HULL_MAX_DIM and m <= HULL_MAX_MATRICES
+
 #: Relative excess of a product's rate over the candidate's that makes it a better candidate.
 _BETTER = 1e-9
 #: Relative width of the bisection on ``γ`` of the quadratic norm.
@@ -247,7 +257,7 @@ def invariant_polytope(
 ) -> PolytopeNorm | None:
     """Guglielmi–Protasov algorithm with the candidate ``seq``; ``None`` if it does not close."""
     m, n, _ = A.shape
-    if 1 < n <= HULL_MAX_DIM and m <= HULL_MAX_MATRICES:  # Qhull needs two dimensions
+    if grown_as_hull(n, m):
         return hull_polytope(A, seq, max_vertices=max_vertices)[0]
     lam = product_rate(A, seq)
     if not lam > 0:

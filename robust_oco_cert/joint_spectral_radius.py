@@ -57,11 +57,10 @@ import numpy as np
 from ._validation import check_count, check_options, read_only
 from .exceptions import InputError, SolverError
 from .extremal_norms import (
-    HULL_MAX_DIM,
-    HULL_MAX_MATRICES,
     MAX_LIFT_PRODUCTS,
     PolytopeNorm,
     QuadraticNorm,
+    grown_as_hull,
     hull_polytope,
     invariant_polytope,
     polytope_norm,
@@ -203,7 +202,7 @@ def _polytope_candidates(
     A: np.ndarray, seq: tuple[int, ...], lower: float, max_vertices: int
 ) -> tuple[PolytopeNorm | None, tuple[int, ...], float]:
     """Invariant polytopes from ``seq``; a better product found on the way replaces it."""
-    if not 1 < A.shape[1] <= HULL_MAX_DIM or A.shape[0] > HULL_MAX_MATRICES:
+    if not grown_as_hull(A.shape[1], A.shape[0]):
         return invariant_polytope(A, seq, max_vertices), seq, lower
     for _ in range(_MAX_CANDIDATES):
         poly, better = hull_polytope(A, seq, max_vertices=max_vertices)
