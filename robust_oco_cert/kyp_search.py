@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ._json import json_float
 from ._validation import check_options, check_positive, read_only
 from .bounded_real import KYPCheck
 from .exceptions import InputError, NumericalError, SolverError
@@ -156,23 +157,17 @@ class L2Search:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
-
-        def num(x: float | None) -> float | str | None:
-            if x is None:
-                return None
-            return "inf" if math.isinf(x) else float(x)
-
         return {
             "norm": "l2", "status": self.status, "reason": self.reason,
-            "beta": num(self.beta), "beta_step": num(self.beta_step),
-            "beta_infeasible": num(self.beta_infeasible), "H": self.H,
+            "beta": json_float(self.beta), "beta_step": json_float(self.beta_step),
+            "beta_infeasible": json_float(self.beta_infeasible), "H": self.H,
             "delta": list(self.delta), "blocks": list(self.blocks), "weighted": self.weighted,
-            "d_scales": [num(float(v)) for v in self.d_scales],
-            "multipliers": [num(float(v)) for v in self.multipliers],
+            "d_scales": [json_float(float(v)) for v in self.d_scales],
+            "multipliers": [json_float(float(v)) for v in self.multipliers],
             "lmi_check": None if self.lmi_check is None else self.lmi_check.to_dict(),
             "scaled_hinf": None if self.scaled_hinf is None else
             {"lower": self.scaled_hinf.lower, "upper": self.scaled_hinf.upper},
-            "scaled_hinf_control": num(self.scaled_hinf_control),
+            "scaled_hinf_control": json_float(self.scaled_hinf_control),
             "independent_agree": self.independent_agree, "sdp_solves": self.sdp_solves,
             "solver": self.solver,
         }

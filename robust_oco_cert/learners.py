@@ -59,7 +59,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from ._validation import as_matrix, check_positive
-from .exceptions import InputError
+from .exceptions import DimensionError, InputError
 from .loop_components import Baseline, Estimator, as_baseline, baseline_loop
 from .systems import as_plant
 
@@ -101,6 +101,32 @@ class DisturbanceController(Protocol):
     def propose(self, history: np.ndarray) -> np.ndarray: ...  # noqa: D102
 
     def adapt(self, history: np.ndarray, applied: np.ndarray) -> None: ...  # noqa: D102
+
+
+def check_step(history: Any, applied: Any, nx: int, nu: int, H: int
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``history`` and ``applied`` of :meth:`DisturbanceController.adapt` as checked arrays.
+
+    ``history`` must be finite with shape ``(L, nx)``, ``L ≥ 2H + 1``, and ``applied`` finite
+    with shape ``(nu, nx H)``.
+
+    Raises
+    ------
+    DimensionError
+        On a wrong shape.
+    InputError
+        On a NaN or infinite entry.
+    """
+    h, a = np.asarray(history, dtype=float), np.asarray(applied, dtype=float)
+    if h.ndim != 2 or h.shape[1] != nx or h.shape[0] < 2 * H + 1:
+        raise DimensionError(f"history must have shape (L, {nx}) with L >= 2 H + 1 = {2 * H + 1} "
+                             f"(the last estimates, oldest first); found {h.shape}")
+    if a.shape != (nu, nx * H):
+        raise DimensionError(f"applied must have shape ({nu}, {nx * H}); found {a.shape}")
+    for name, v in (("history", h), ("applied", a)):
+        if not np.isfinite(v).all():
+            raise InputError(f"{name} must be finite; found NaN or inf")
+    return h, a
 
 
 def window(history: np.ndarray, H: int, lag: int = 0) -> np.ndarray:
@@ -228,6 +254,7 @@ class _FIRPredictor(FIRController):
 
     def adapt(self, history: np.ndarray, applied: np.ndarray) -> None:
         """One update of ``Θ`` with ``φ = W_{t−1}``, ``y = B⁺ ŵ_t`` (module docstring)."""
+        history, _ = check_step(history, applied, self.nx, self.nu, self.H)
         self._update(window(history, self.H, lag=1), self._Bpinv @ history[-1])
 
     def _update(self, phi: np.ndarray, y: np.ndarray) -> None:
@@ -357,6 +384,9 @@ def run_closed_loop(
     with np.errstate(over="ignore", invalid="ignore"):
         for t in range(N):
             w = E.Ce @ xe + E.De1 @ x
+            if not np.isfinite(w).all():  # the loop overflowed: adapt would get no estimate
+                diverged_at = t
+                break
             hist = np.concatenate((hist[1:], w[None]))
             if applied is not None:
                 c.adapt(hist, applied)

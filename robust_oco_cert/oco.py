@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from ._json import json_float
 from ._validation import (
     as_matrix,
     check_count,
@@ -38,6 +39,7 @@ from ._validation import (
     read_only,
 )
 from .exceptions import DimensionError, InputError, NumericalError
+from .learners import check_step
 from .loop_components import Baseline, Estimator, as_baseline, baseline_loop
 from .opgd import (
     closed_loop_matrices,
@@ -453,7 +455,7 @@ class OCOController:
             "A": self._A.tolist(), "B": self._B.tolist(),
             "K": self._K.tolist() if self._base is None else self._base.to_dict(),
             "H": self._H, "eta": self._eta, "Q": self._Q.tolist(), "R": self._R.tolist(),
-            "beta": "inf" if math.isinf(self._beta) else self._beta,
+            "beta": json_float(self._beta),
             "projection": self._projection, "ideal_index": self._ideal_index,
             "estimator": self._estimator.to_dict(), "M0": self._M0.tolist(),
             "learn": self._learn,
@@ -636,6 +638,7 @@ class OCOController:
         the gradient is taken at the gains actually applied (which a safety filter may have
         changed). Does nothing when ``learn=False``.
         """
+        history, applied = check_step(history, applied, self._nx, self._nu, self._H)
         if self._learn:
             self._M = oco_update(applied, self._gradient(applied, history[:-1]), eta=self._eta,
                                  beta=self._beta, projection=self._projection)[0]

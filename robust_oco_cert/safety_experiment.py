@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from ._json import jsonable
 from .examples import lai_seiler
 from .exceptions import InputError
 from .learners import RLSController
@@ -89,7 +90,7 @@ class SafetyFilterExperiment:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (the sweep without per-step costs)."""
-        return {
+        return jsonable({
             "realization": self.realization, "H": self.H, "forgetting": self.forgetting,
             "beta_known": list(self.beta_known), "beta_filter": self.beta_filter,
             "theorem2": self.theorem2, "a_priori_bound_x": self.bound,
@@ -98,7 +99,7 @@ class SafetyFilterExperiment:
             "filtered_imperfect": self.filtered.to_dict(),
             "filtered_below_bound": bool(self.filtered.peak_state <= self.bound),
             "sweep": self.sweep.to_dict(),
-        }
+        })
 
     def plot(self, axes: Any = None) -> Any:
         """Two panels: ``|x_t|`` of the runs with the bound; average cost versus ``β``."""

@@ -56,6 +56,7 @@ from typing import Any
 
 import numpy as np
 
+from ._json import jsonable
 from ._validation import check_options, check_positive, read_only
 from .disturbances import (
     DISTURBANCES,
@@ -134,10 +135,6 @@ def _check_threshold(value: Any) -> float:
 # --------------------------------------------------------------------------------------------
 # results
 # --------------------------------------------------------------------------------------------
-def _beta_json(beta: float) -> float | str:
-    return "inf" if math.isinf(beta) else float(beta)
-
-
 @dataclass(frozen=True, eq=False)
 class Trajectory:
     """One closed-loop run (arrays are read-only; rows are ``t = 0..T``).
@@ -229,11 +226,15 @@ class Trajectory:
         )
 
     def to_dict(self, *, signals: bool = False) -> dict[str, Any]:
-        """Summary as JSON-ready values; ``signals=True`` adds the time series (NaN as None)."""
+        """Summary as JSON-ready values; ``signals=True`` adds the time series.
+
+        Non-finite numbers follow the toolkit's JSON convention: ``inf`` as the string ``"inf"``
+        (the average cost of a diverged run), ``NaN`` as ``null`` (the steps after divergence).
+        """
         out: dict[str, Any] = {
             "T": self.T,
-            "beta": _beta_json(self.beta),
-            "average_cost": None if math.isinf(self.average_cost) else self.average_cost,
+            "beta": self.beta,
+            "average_cost": self.average_cost,
             "diverged": self.diverged,
             "diverged_at": self.diverged_at,
             "divergence_threshold": self.divergence_threshold,
@@ -244,16 +245,8 @@ class Trajectory:
         }
         if signals:
             for name in ("states", "inputs", "w_hat", "gains", "disturbance", "cost"):
-                arr = getattr(self, name)
-                out[name] = np.where(np.isfinite(arr), arr, np.nan).tolist()
-                out[name] = _nan_to_none(out[name])
-        return out
-
-
-def _nan_to_none(value: Any) -> Any:
-    if isinstance(value, list):
-        return [_nan_to_none(v) for v in value]
-    return None if isinstance(value, float) and math.isnan(value) else value
+                out[name] = getattr(self, name)
+        return jsonable(out)
 
 
 @dataclass(frozen=True, eq=False)
@@ -333,24 +326,20 @@ class BetaSweep:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready summary (per-step costs omitted; ``inf`` as None)."""
-
-        def clean(arr: np.ndarray) -> Any:
-            return _nan_to_none(np.where(np.isfinite(arr), arr, np.nan).tolist())
-
-        return {
-            "betas": [_beta_json(float(b)) for b in self.betas],
+        """JSON-ready summary, per-step costs omitted (``inf`` as ``"inf"``, ``NaN`` as null)."""
+        return jsonable({
+            "betas": self.betas,
             "plants": list(self.plants),
             "T": self.T,
-            "average_cost": clean(self.average_cost),
-            "diverged": self.diverged.tolist(),
-            "diverged_at": self.diverged_at.tolist(),
-            "peak_state": clean(self.peak_state),
-            "peak_input": clean(self.peak_input),
-            "max_gain_norm": clean(self.max_gain_norm),
-            "projection_steps": self.projection_steps.tolist(),
-            "divergence_threshold": self.divergence_threshold.tolist(),
-        }
+            "average_cost": self.average_cost,
+            "diverged": self.diverged,
+            "diverged_at": self.diverged_at,
+            "peak_state": self.peak_state,
+            "peak_input": self.peak_input,
+            "max_gain_norm": self.max_gain_norm,
+            "projection_steps": self.projection_steps,
+            "divergence_threshold": self.divergence_threshold,
+        })
 
 
 # --------------------------------------------------------------------------------------------

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ._json import json_float
 from ._solvers import solve, solver_name
 from ._validation import as_finite_array, as_matrix, check_options, check_positive, read_only
 from .exceptions import DimensionError, InputError, NumericalError, SolverError
@@ -112,15 +113,11 @@ class StructuredLinfSearch:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
-
-        def num(x: float | None) -> float | str | None:
-            return None if x is None else ("inf" if math.isinf(x) else float(x))
-
         return {
             "norm": "linf", "status": self.status, "reason": self.reason,
-            "beta": num(self.beta), "beta_sup": num(self.beta_sup),
-            "beta_upper_bound": num(self.beta_upper_bound),
-            "d_scales": [num(float(v)) for v in self.d_scales],
+            "beta": json_float(self.beta), "beta_sup": json_float(self.beta_sup),
+            "beta_upper_bound": json_float(self.beta_upper_bound),
+            "d_scales": [json_float(float(v)) for v in self.d_scales],
             "scaled_norm": self.scaled_norm, "critical_rows": list(self.critical_rows),
             "method": self.method,
         }

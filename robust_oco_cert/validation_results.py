@@ -9,12 +9,12 @@ only (:mod:`robust_oco_cert.adversaries`).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ._json import json_float
 from .norms import NormBound
 
 __all__ = ["AdversarialRuns", "BoundarySearch", "CertificateValidation", "Witness"]
@@ -126,18 +126,14 @@ class AdversarialRuns:
         return {
             "beta": self.beta, "T": self.T,
             "runs": self.n_runs, "diverged": int(self.diverged.sum()),
-            "max_exact_rate": _json_float(self.max_exact_rate),
-            "max_growth_rate": _json_float(self.max_growth_rate),
+            "max_exact_rate": json_float(self.max_exact_rate),
+            "max_growth_rate": json_float(self.max_growth_rate),
             "worst": {"plant": self.plant[w], "family": self.family[w], "label": self.label[w],
-                      "growth_rate": _json_float(float(self.growth_rate[w])),
-                      "exact_rate": _json_float(float(self.exact_rate[w])),
+                      "growth_rate": json_float(float(self.growth_rate[w])),
+                      "exact_rate": json_float(float(self.exact_rate[w])),
                       "period": int(self.period[w])},
             "by_family": self.by_family(),
         }
-
-
-def _json_float(x: float) -> float | str:
-    return ("inf" if x > 0 else "-inf") if math.isinf(x) else x
 
 
 @dataclass(frozen=True, eq=False)
@@ -385,7 +381,7 @@ class CertificateValidation:
             "passed": self.passed,
             "T_norm": [None if n is None else {"lower": n.lower, "upper": n.upper}
                        for n in self.T_norms],
-            "beta_known": [_json_float(lo), _json_float(hi)],
+            "beta_known": [json_float(lo), json_float(hi)],
             "runs": self.runs.to_dict(),
             "witness": None if self.witness is None else self.witness.to_dict(),
             "search": None if self.search is None else self.search.to_dict(),

@@ -12,19 +12,22 @@ import math
 import numpy as np
 import pytest
 
-from robust_oco_cert import InputError
+from robust_oco_cert import DiscreteSystem, InputError
 from robust_oco_cert.examples import lai_seiler
 from robust_oco_cert.learners import (
     DisturbanceController,
     FIRController,
     LMSController,
     RLSController,
+    check_step,
+    run_closed_loop,
     window,
 )
 from robust_oco_cert.lft import Estimator
 from robust_oco_cert.oco import OCOController
 from robust_oco_cert.safety_filter import SafetyFilter
 from robust_oco_cert.simulate import beta_sweep, simulate
+from robust_oco_cert.systems import as_system
 
 #: Same algorithm, different code: agreement up to rounding.
 SAME_RTOL = 1e-12
@@ -202,3 +205,40 @@ def test_learner_input_errors():
                     np.eye(1), np.ones((1, 1))))
     with pytest.raises(InputError, match="De2 != 0"):
         RLSController((0.9, 0.25), 0.15, H=1, estimator=E)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: RLSController((0.9, 0.25), 0.15, H=2),
+    lambda: LMSController((0.9, 0.25), 0.15, H=2),
+    lambda: OCOController((0.9, 0.25), 0.15, H=2, eta=0.1, beta=0.5, Q=1.0, R=0.1),
+])
+def test_adapt_rejects_a_bad_history_or_applied_gain(make):
+    c = make()
+    good_h, good_a = np.zeros((5, 1)), np.zeros((1, 2))
+    c.adapt(good_h, good_a)  # the shapes the simulator passes
+    for h, a, match in [
+        (np.zeros((5, 2)), good_a, r"history must have shape \(L, 1\) with L >= 2 H \+ 1 = 5"),
+        (np.zeros(5), good_a, "history must have shape"),
+        (np.zeros((4, 1)), good_a, "history must have shape"),
+        (good_h, np.zeros((1, 3)), r"applied must have shape \(1, 2\)"),
+        (np.full((5, 1), np.nan), good_a, "history must be finite"),
+        (good_h, np.full((1, 2), np.inf), "applied must be finite"),
+    ]:
+        with pytest.raises(InputError, match=match):
+            c.adapt(h, a)
+    assert np.all(np.isfinite(c.propose(good_h)))  # nothing was learned from the bad calls
+
+
+def test_protocol_engine_reports_an_overflow_as_divergence():
+    """A state that overflows to inf stops the run as diverged: adapt never receives a
+    non-finite estimate. The synthetic Δ overflows at its second step."""
+
+    class Checking(FIRController):  # zero gains, and an adapt that checks its input
+        def adapt(self, history, applied):
+            check_step(history, applied, self.nx, self.nu, self.H)
+
+    ex = lai_seiler("output")
+    boom = as_system(DiscreteSystem([[1e308]], [[1.0]], [[1e308]], [[0.0]]))
+    r = run_closed_loop(Checking((ex.A, ex.B), ex.K, H=1), boom, np.ones((50, 1)), math.inf)
+    t = int(r["diverged_at"][0])
+    assert 0 < t < 50 and np.all(np.isfinite(r["x"][0, :t]))

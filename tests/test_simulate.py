@@ -375,8 +375,13 @@ def test_sweep_progress_bar_and_result_api(capsys, monkeypatch):
     err = capsys.readouterr().err
     assert "simulating 4 runs" in err and "100%" in err
     assert "perfect: 0/2 diverged; imperfect: 0/2 diverged" in repr(sw)
+    c2, ex2 = example_controller("scaled")
+    div = beta_sweep(c2, [math.inf], plants={"imperfect": ex2.Delta}).to_dict()
+    json.dumps(div, allow_nan=False)
+    assert div["betas"] == ["inf"] and div["diverged"] == [[True]]
+    assert div["average_cost"] == [["inf"]]
     d = sw.to_dict()
-    json.dumps(d)
+    json.dumps(d, allow_nan=False)
     assert d["plants"] == ["perfect", "imperfect"] and d["T"] == 100
     assert sw.index("imperfect") == 1
     with pytest.raises(InputError, match="unknown plant"):
@@ -471,12 +476,12 @@ def test_trajectory_api():
     with pytest.raises(ValueError, match="read-only"):
         tr.states[0, 0] = 1.0
     d = tr.to_dict(signals=True)
-    json.dumps(d)
+    json.dumps(d, allow_nan=False)
     assert len(d["states"]) == 1001 and d["beta"] == 1.5
     div = simulate(example_controller("scaled")[0], uncertainty=lai_seiler("scaled").Delta)
     dd = div.to_dict(signals=True)
-    json.dumps(dd)
-    assert dd["average_cost"] is None and dd["states"][-1] == [None]
+    json.dumps(dd, allow_nan=False)  # strict JSON: no Infinity or NaN tokens
+    assert dd["average_cost"] == "inf" and dd["states"][-1] == [None]  # the JSON convention
 
 
 # Regression (code review): step_disturbance accepted switch = -3 or 2.5 (int() truncation).
