@@ -208,8 +208,8 @@ class SafetyFilter:
             return math.inf
         if not W.size:
             return 0.0
-        if self.norm == "linf":  # max(W.max(), -W.min()) = ||W||_inf without allocating |W|
-            return self.beta * float(max(W.max(), -W.min()))
+        if self.norm == "linf":  # one reduction of |W|: faster than W.max() and W.min() here
+            return self.beta * float(np.abs(W).max())
         return self.beta * math.sqrt(W @ W)
 
     def saturate(self, proposed: np.ndarray, W: np.ndarray) -> np.ndarray:
