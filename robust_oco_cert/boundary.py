@@ -44,7 +44,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -328,6 +328,9 @@ class StabilityBoundary:
         less than the width of the bracket and is invisible in a short simulation.
     constant : ConstantGainSearch
         The constant-gain search.
+    nominal : Interconnection or None
+        The nominal interconnection (plant, baseline, estimator) of the loop; a safety filter
+        built from this result checks the wrapped controller against it.
 
     Examples
     --------
@@ -353,6 +356,7 @@ class StabilityBoundary:
     growth: np.ndarray
     growth_beta: float
     constant: ConstantGainSearch
+    nominal: Any = field(default=None, repr=False)
 
     @property
     def width(self) -> float:
@@ -922,4 +926,5 @@ def stability_boundary(
         beta=beta, beta_upper=b_up, certified=True, reason=reason, norm="linf", loop=loop,
         certificate=cert, jsr_upper=up, witness=() if seq is None else seq, witness_rate=rate,
         growth=read_only(growth), growth_beta=demo, constant=const,
+        nominal=build_lft(as_plant(plant), K, estimator=estimator),
     )

@@ -235,6 +235,8 @@ class Certificate:
         if self.norm == "l2":
             assert self.lmi is not None
             why = self.lmi.verify(None if against is None else P11)
+            if not why and against is not None:
+                why = _l2_layout_error(self, P11.noutputs, P11.ninputs)
             return Verification(not why, math.nan, why)
         assert self.N_upper is not None
         gamma = _certified_scaled_norm(self, self.N_upper)
@@ -404,7 +406,9 @@ def _invalid_claim(cert: Certificate) -> str:
                 and float(np.max(lmi.scales[:-1])) == cert.delta):
             return (f"beta = {cert.beta!r} and delta = {cert.delta!r} are not the bounds the "
                     f"stored LMI proves ({lmi.scales.tolist()})")
-        return ""
+        n_out = (cert.P11.noutputs if cert.P11 is not None
+                 else int(np.max(lmi.keep_rows, initial=-1)) + 1)
+        return _l2_layout_error(cert, n_out, 2 * nu)
     if cert.N_upper is None:
         return "an l-inf certificate needs N_upper"
     N = np.asarray(cert.N_upper, dtype=float)
@@ -427,7 +431,54 @@ def _invalid_claim(cert: Certificate) -> str:
         return "the block structure does not cover every block exactly once per D-scale"
     if not (np.all(bm.scales >= 0) and float(np.max(bm.scales)) == cert.delta):
         return f"delta = {cert.delta!r} is not the largest block bound {bm.scales.tolist()}"
+    return _layout_error(nu, bm.row_of, bm.col_of, bm.k)
+
+
+def _layout_error(nu: Any, row_of: np.ndarray, col_of: np.ndarray, k: int) -> str:
+    """Why a block map is not one of ``P11 = [q; w_hat] <- [p; u_oco]`` (empty if it is).
+
+    The uncertainty blocks pair the ``q`` rows and ``p`` columns (the first ``nu`` of each)
+    one to one, ``Delta`` being block diagonal; the ``M_LTV`` block (the last, ``k - 1``) is
+    exactly the ``w_hat`` rows and ``u_oco`` columns. Any other map would let a stored
+    structure drop or rescale channels of ``M``. ``-1`` marks a channel removed with its
+    block of bound zero.
+    """
+    if not (isinstance(nu, int | np.integer) and 1 <= nu < row_of.size and col_of.size == 2 * nu):
+        return (f"the block map has {row_of.size} rows and {col_of.size} columns, not "
+                f"(nu + nx, 2 nu) with nu = {nu!r}")
+    last = k - 1
+    q, p = row_of[:nu], col_of[:nu]
+    if not (np.all(row_of[nu:] == row_of[nu]) and np.all(col_of[nu:] == row_of[nu])
+            and row_of[nu] in (last, -1)):
+        return ("the block map does not give the M_LTV block exactly the w_hat rows and u_oco "
+                "columns of P11")
+    if not (np.array_equal(q, p) and np.all(q < last) and np.all(q >= -1)):
+        return ("the block map does not pair the q rows and p columns of the uncertainty blocks "
+                "one to one (Delta block diagonal)")
     return ""
+
+
+def _l2_layout_error(cert: Certificate, n_out: int, n_in: int) -> str:
+    """:func:`_layout_error` for the LMI data of an l2 certificate on a ``P11`` of this size."""
+    lmi = cert.lmi
+    assert lmi is not None
+    k = lmi.scales.size
+    active = np.flatnonzero(lmi.scales > 0)
+    rows, cols = np.full(n_out, -1), np.full(n_in, -1)
+    try:
+        rows[lmi.keep_rows] = active[lmi.row_of]
+        cols[lmi.keep_cols] = active[lmi.col_of]
+    except IndexError:
+        return "the LMI's kept rows, columns or blocks lie outside P11 and its blocks"
+    if lmi.keep_rows.size != lmi.row_of.size or lmi.keep_cols.size != lmi.col_of.size \
+            or np.unique(lmi.keep_rows).size != lmi.keep_rows.size \
+            or np.unique(lmi.keep_cols).size != lmi.keep_cols.size:
+        return "the LMI's kept rows and columns do not match its block maps"
+    if lmi.scales[-1] > 0 and not (np.all(rows[cert.nu:] == k - 1)
+                                   and np.all(cols[cert.nu:] == k - 1)):
+        return ("the LMI does not keep every w_hat row and u_oco column of P11 in the M_LTV "
+                "block")
+    return _layout_error(cert.nu, rows, cols, k)
 
 
 def _certified_scaled_norm(cert: Certificate, N: np.ndarray) -> float:

@@ -160,9 +160,11 @@ class SafetyFilter:
     ) -> SafetyFilter:
         """Build the filter of the set a certificate licenses.
 
-        ℓ∞ certificates: ``‖M_t‖_{∞→∞} ≤ β`` (any ``H``, which must then be given); ℓ2
+        ℓ∞ certificates: ``‖M_t‖_{∞→∞} ≤ β`` (any ``H``, which must then be given; a
+        :class:`~robust_oco_cert.boundary.StabilityBoundary` holds for its own ``H`` only); ℓ2
         certificates: ``‖M_t‖_2 ≤ β_2/sqrt(H)`` with the certificate's ``H``. Read by
-        :func:`robust_oco_cert.projections.constraint_from_certificate`.
+        :func:`robust_oco_cert.projections.constraint_from_certificate`. A
+        :class:`~robust_oco_cert.certificate.Certificate` is verified from its stored data.
 
         The certificate is kept: :meth:`wrap` checks that it holds for the plant of the
         controller it wraps.
@@ -170,7 +172,8 @@ class SafetyFilter:
         Raises
         ------
         InputError
-            If the certificate is not certified, or ``H`` is missing (ℓ∞) or disagrees (ℓ2).
+            If the certificate is not certified or does not verify, or ``H`` is missing (ℓ∞)
+            or disagrees (ℓ2, or a stability boundary of another ``H``).
 
         Examples
         --------
@@ -179,9 +182,20 @@ class SafetyFilter:
         >>> SafetyFilter.from_certificate(cert, H=4)
         SafetyFilter(beta=0.05, H=4, norm='linf', form='explicit')
         """
+        from .boundary import StabilityBoundary
+        from .certificate import Certificate
+
         beta, norm, H_ = constraint_from_certificate(cert, H=H)
         if H_ is None:
             raise InputError("H is required with an l-inf certificate (it holds for any H)")
+        if isinstance(cert, StabilityBoundary) and H_ != cert.loop.H:
+            raise InputError(f"the stability boundary is for gains of FIR length H = "
+                             f"{cert.loop.H}; it does not license H = {H_}")
+        inner = getattr(cert, "certificate", cert)  # a BetaResult's
+        if isinstance(inner, Certificate):
+            v = inner.verify(recompute_norms=False)
+            if not v:
+                raise InputError(f"the certificate does not verify: {v.reason}")
         out = cls(beta, H_, norm=norm, form=form)
         out.certificate = cert
         return out
@@ -308,10 +322,11 @@ class SafetyFilter:
         Raises
         ------
         InputError
-            If the filter's certificate does not hold for the controller's nominal plant (a
-            :class:`~robust_oco_cert.Certificate` is verified against it; a weighted certificate
-            and a known-Delta result, which store no plant of the controller's form, are checked
-            for the plant's sizes only).
+            If the filter's certificate does not hold for the controller's nominal plant: a
+            :class:`~robust_oco_cert.Certificate` is verified against it; a known-Delta result
+            or a stability boundary must have been computed for the same nominal loop (plant,
+            baseline and estimator, the same matrices); a weighted certificate, whose weight
+            the controller does not know, is checked for the plant's sizes only.
         """
         return FilteredController(controller, self)
 
@@ -324,12 +339,23 @@ class SafetyFilter:
         from .lft import build_lft
 
         nx, nu = controller.nx, controller.nu
-        if isinstance(cert, Certificate) and not cert.weighted:
+        nominal = getattr(self.certificate, "nominal", None)  # known-Delta result, boundary
+        if (isinstance(cert, Certificate) and not cert.weighted) or nominal is not None:
             lft = build_lft((controller.A, controller.B), controller.baseline,
                             estimator=controller.estimator)
+        if isinstance(cert, Certificate) and not cert.weighted:
             v = cert.verify(against=lft)
             if not v:
                 raise InputError(f"cert does not hold for the controller's plant: {v.reason}")
+            return
+        if nominal is not None:  # the bound is for one loop: the same matrices, exactly
+            a, b = nominal.P, lft.P
+            if not all(np.array_equal(getattr(a, k), getattr(b, k)) for k in "ABCD"):
+                raise InputError(
+                    f"cert ({type(self.certificate).__name__}) was computed for another nominal "
+                    "loop (plant, baseline or estimator) than the controller's; compute it for "
+                    "this controller's plant"
+                )
             return
         # a weighted certificate holds for the weighted P11 (its weight is not stored with the
         # controller), a known-Delta result stores no plant: the sizes are checked

@@ -584,5 +584,5 @@ def known_delta_beta(
         nb = linf_induced_norm(loop.T, rtol=rtol, atol=KNOWN_DELTA_ATOL)
     beta = math.inf if nb.upper == 0 else (1.0 - strictness) / nb.upper
     top = math.inf if nb.lower == 0 else 1.0 / nb.lower
-    return KnownDeltaResult(beta, top, norm, nb, loop.spectral_radius)
+    return KnownDeltaResult(beta, top, norm, nb, loop.spectral_radius, nominal=lft)
 

@@ -115,6 +115,9 @@ class KnownDeltaResult:
         The bracket of ``||T||`` (induced l-inf, or H-infinity).
     loop_spectral_radius : float
         Spectral radius of the true loop under the baseline.
+    nominal : Interconnection or None
+        The nominal interconnection the bound was computed for (a safety filter built from this
+        result checks the wrapped controller against it).
 
     Examples
     --------
@@ -130,6 +133,7 @@ class KnownDeltaResult:
     norm: str
     norm_bound: NormBound | HinfBound = field(repr=False)
     loop_spectral_radius: float
+    nominal: Any = field(default=None, repr=False)
 
     @property
     def certified(self) -> bool:

@@ -158,7 +158,7 @@ def test_a_certificate_for_another_plant_is_refused_at_wrap():
     for cert in (rep.certificate, rep):  # the certificate, and a report that holds one
         with pytest.raises(InputError, match="cert does not hold for the controller's plant"):
             SafetyFilter.from_certificate(cert, H=3).wrap(other)
-    with pytest.raises(InputError, match="cert is for a plant with nx = 1 states"):
+    with pytest.raises(InputError, match="computed for another nominal loop"):
         SafetyFilter.from_certificate(rep.known_delta, H=3).wrap(other)
     # the plant it was computed for is accepted, and a copy with another form keeps the check
     own = RLSController(ex.plant, ex.K, H=3)
@@ -206,3 +206,34 @@ def test_an_overflowing_command_is_refused():
     f = SafetyFilter(0.5, H=1)
     with np.errstate(over="ignore"), pytest.raises(InputError, match="M W overflows"):
         f.filter(np.array([[1e300, 1e300]]), np.array([1e300, 1e300]))
+
+
+def test_known_delta_and_boundary_licences_hold_for_their_own_loop_only():
+    """A known-Delta result or a stability boundary licenses the loop it was computed for: a
+    learner on another plant of the same sizes, or gains of another FIR length, are refused
+    (each of these let an admissible gain sequence destabilise the filtered loop)."""
+    from robust_oco_cert import build_lft, known_delta_beta, stability_boundary
+
+    ex, sc = lai_seiler("output"), lai_seiler("scaled")
+    kd = known_delta_beta(build_lft(ex.plant, ex.K), ex.Delta)
+    f = SafetyFilter.from_certificate(kd, H=1)
+    f.wrap(RLSController(ex.plant, ex.K, H=1))  # its own plant
+    with pytest.raises(InputError, match="computed for another nominal loop"):
+        f.wrap(RLSController(sc.plant, sc.K, H=1))  # same sizes, boundary 0.5528 < kd.beta
+    sb = stability_boundary(ex.plant, ex.K, ex.Delta, lift=1, n_constant=0, T=10)
+    SafetyFilter.from_certificate(sb, H=1).wrap(RLSController(ex.plant, ex.K, H=1))
+    with pytest.raises(InputError, match="FIR length H = 1; it does not license H = 2"):
+        SafetyFilter.from_certificate(sb, H=2)
+    with pytest.raises(InputError, match="computed for another nominal loop"):
+        SafetyFilter.from_certificate(sb, H=1).wrap(RLSController(sc.plant, sc.K, H=1))
+
+
+def test_a_certificate_that_does_not_verify_is_refused_at_once():
+    import dataclasses
+
+    from robust_oco_cert import certify_margin
+
+    ex = lai_seiler("output")
+    cert = certify_margin(ex.plant, ex.K, uncertainty=ex.Delta).certificate
+    with pytest.raises(InputError, match="the certificate does not verify"):
+        SafetyFilter.from_certificate(dataclasses.replace(cert, beta=5.0), H=1)

@@ -1,0 +1,80 @@
+"""Forged block structures: a stored block map or LMI layout that drops or rescales a channel of
+``M`` must fail ``verify``, with and without ``against=``.
+
+Reference case: a decoupled two-channel plant whose channel 1 is the paper's loop (``Δ = F − 1``,
+certified β = 0.0534) and whose channel 2 has ``Δ = 0``. Moving the first ``u_oco`` column and
+``ŵ`` row into a zero-bound "uncertainty" block multiplies them by 0, and ``β = 10`` then passes
+the numeric checks; yet ``M_t = diag(m_t, 0)`` with ``|m_t| = 1.9`` in the paper's period-61
+sign pattern destabilises the true loop (spectral radius of the product 1.002).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from robust_oco_cert import Certificate, build_lft, certify_margin, lai_seiler
+from robust_oco_cert._json import content_digest
+from robust_oco_cert.kyp import lmi_data, solve_lmi
+from robust_oco_cert.structure import Structure
+from robust_oco_cert.systems import DiscreteSystem
+
+A, B, K = np.diag([0.9, 0.5]), np.diag([0.1, 0.01]), np.diag([0.15, 0.0])
+
+
+def _delta() -> DiscreteSystem:
+    d = lai_seiler().Delta
+    return DiscreteSystem(d.A, np.hstack([d.B, np.zeros((d.A.shape[0], 1))]),
+                          np.vstack([d.C, np.zeros((1, d.A.shape[0]))]),
+                          np.diag([float(d.D[0, 0]), 0.0]))
+
+
+def _resign(body: dict) -> Certificate:
+    body = {k: v for k, v in body.items() if k != "sha256"}
+    body["sha256"] = content_digest(body)
+    return Certificate.from_json(json.dumps(body))
+
+
+def test_an_linf_block_map_that_moves_an_M_channel_is_refused():
+    lft = build_lft((A, B), K)
+    rep = certify_margin((A, B), K, uncertainty=_delta())
+    assert rep.certified and rep.beta < 0.06
+    body = rep.certificate.to_dict()
+    body["blocks"] = {"row_of": [0, 0, 1, 2], "col_of": [0, 0, 1, 2],
+                      "scales": [body["delta"], 0.0]}
+    body["beta"], body["d_scales"] = 10.0, [12.0, 1e9, 1.0]
+    forged = _resign(body)
+    for v in (forged.verify(), forged.verify(recompute_norms=False), forged.verify(against=lft)):
+        assert not v and "M_LTV block exactly the w_hat rows and u_oco columns" in v.reason
+    # pairing q rows with other p columns (Delta not block diagonal) is refused too
+    body["blocks"] = {"row_of": [0, 1, 2, 2], "col_of": [1, 0, 2, 2],
+                      "scales": [body["delta"], body["delta"]]}
+    v = _resign(body).verify(recompute_norms=False)
+    assert not v and "pair the q rows and p columns" in v.reason
+
+
+def test_an_l2_lmi_that_drops_an_M_channel_is_refused():
+    lft = build_lft((A, B), K)
+    rep = certify_margin((A, B), K, uncertainty=_delta(), norm="l2")
+    assert rep.certified and rep.beta < 1.0
+    body = rep.certificate.to_dict()
+    delta = body["delta"]
+    st = Structure(P11=lft.P11, row_of=np.array([0, 0, 1, 2]), col_of=np.array([0, 0, 1, 2]),
+                   delta=np.array([delta, 0.0]), sizes=(2, 1), weighted=False)
+    att = solve_lmi(st, np.array([delta, 0.0, 10.0]), "CLARABEL", [0])
+    assert att.ok  # the LMI without the dropped channel does hold at beta = 10
+    body["lmi"], body["beta"] = lmi_data(st, att).to_dict(), 10.0
+    forged = _resign(body)
+    for v in (forged.verify(), forged.verify(against=lft), forged.verify(against=lft.P11)):
+        assert not v and ("w_hat row and u_oco column" in v.reason
+                          or "M_LTV block exactly" in v.reason)
+
+
+@pytest.mark.parametrize("norm", ["linf", "l2"])
+def test_genuine_structured_certificates_still_verify(norm):
+    lft = build_lft((A, B), K)
+    rep = certify_margin((A, B), K, uncertainty=_delta(), norm=norm)
+    cert = Certificate.from_json(rep.certificate.to_json())
+    assert cert.verify() and cert.verify(against=lft)
