@@ -184,6 +184,30 @@ class Certificate:
         """Whether the status is ``"certified"``."""
         return self.status == CERTIFIED
 
+    def uncertainty_blocks(self) -> tuple[tuple[tuple[int, ...], float], ...]:
+        """Return the block structure of ``Delta`` the claim holds for: ``(channels, bound)``.
+
+        ``channels`` are the indices of the ``q``/``p`` channels of the block (``Delta`` is
+        block diagonal), ``bound`` the bound on its norm (``delta_b``). An unstructured
+        certificate has one block of all ``nu`` channels with bound ``delta``; in l2, channels
+        removed with a block of bound zero form blocks of bound zero.
+        """
+        nu = self.nu
+        if self.norm == "l2" and self.lmi is not None:
+            active = np.flatnonzero(self.lmi.scales > 0)
+            owner = np.full(nu, -1)
+            q = self.lmi.keep_rows < nu
+            owner[self.lmi.keep_rows[q]] = active[self.lmi.row_of[q]]
+            bounds = self.lmi.scales
+        elif self.blocks is not None:
+            owner, bounds = np.asarray(self.blocks.row_of[:nu]), self.blocks.scales
+        else:
+            return ((tuple(range(nu)), float(self.delta)),)
+        out = [(tuple(int(i) for i in np.flatnonzero(owner == b)), float(bounds[b]))
+               for b in sorted(set(owner.tolist()) - {-1})]
+        out += [((int(i),), 0.0) for i in np.flatnonzero(owner == -1)]
+        return tuple(sorted(out))
+
     @property
     def margin(self) -> float:
         """``1 - scaled_norm_upper``: how far the certified bound stays below 1."""
@@ -347,12 +371,27 @@ class Certificate:
     def __repr__(self) -> str:
         # beta rounded down and the norm bound up (claims kept true); delta exactly
         d = self.d_scales
+        if self.norm == "l2":  # the proof is the LMI; the H-inf bracket top is for information
+            bound = "||P~11||_inf < 1 (KYP LMI)" if self.certified else "KYP LMI not met"
+        else:
+            digits = 9  # enough digits that a bound below 1 does not print as 1
+            while digits < 17 and directed(self.scaled_norm_upper, digits, up=True) == "1" \
+                    and self.scaled_norm_upper < 1:
+                digits += 2
+            bound = f"||P~11|| <= {directed(self.scaled_norm_upper, digits, up=True)}"
         return (
             f"Certificate({self.status}, {self.norm}, {self.theorem}, "
-            f"delta={float(self.delta)!r}, beta={directed(self.beta, 6, up=False)}, "
-            f"||P~11|| <= {directed(self.scaled_norm_upper, 9, up=True)}, "
-            f"D-scales d/d_M={[round(x / d[-1], 6) for x in d[:-1]]})"
+            f"delta={float(self.delta)!r}, beta={directed(self.beta, 6, up=False)}, {bound}, "
+            f"D-scales d/d_M={[round(x / d[-1], 6) for x in d[:-1]]}{self._blocks_text()})"
         )
+
+    def _blocks_text(self) -> str:
+        """``, blocks: channels (0,) <= 100.0, (1,) <= 0.0`` when ``Delta`` is structured."""
+        blocks = self.uncertainty_blocks()
+        if len(blocks) <= 1 and not self.weighted:
+            return ""
+        text = ", ".join(f"{ch} <= {b!r}" for ch, b in blocks)
+        return f", blocks: channels {text}" + (", weighted" if self.weighted else "")
 
     def _repr_pretty_(self, p: Any, cycle: bool) -> None:
         p.text(repr(self))

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import zipfile
@@ -157,6 +158,12 @@ def _cmd_certify(args: argparse.Namespace) -> int:
     if args.method:
         kwargs["method"] = args.method
     plant, K = (kwargs.pop("A"), kwargs.pop("B")), kwargs.pop("K")
+    if args.norm == "l2" and "delta" in kwargs:
+        given = float(kwargs["delta"])
+        kwargs["delta"] = _hinf_from_linf(given, _n_inputs(plant[1]))
+        if kwargs["delta"] != given:
+            title += (f" (l2: ||Delta||_Hinf <= sqrt(nu) ||Delta||_inf->inf = "
+                      f"{kwargs['delta']!r} from delta = {given!r})")
     if "Delta" in kwargs:
         kwargs["uncertainty"] = kwargs.pop("Delta")
     if args.norm == "linf" and args.H is not None:
@@ -186,11 +193,11 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     if not path.is_file():
         raise CertificateFormatError(f"certificate file {str(path)!r} does not exist")
     cert = Certificate.from_json(path.read_text())
-    plant, title, needed = _verify_target(args, cert.norm)
+    plant, title, kw = _verify_target(args)
     result = cert.verify(against=plant)
-    if result and needed is not None and not needed <= cert.delta:
-        print(f"NOT verified for {title}: the certificate covers ||Delta|| <= "
-              f"{float(cert.delta)!r}, but {title} needs delta = {float(needed)!r}")
+    why = _uncovered(cert, kw, title) if result and kw is not None else ""
+    if why:
+        print(f"NOT verified for {title}: {why}")
         return EXIT_NOT_CERTIFIED
     if result:
         where = f" for {title}" if plant is not None else " (for the P11 it stores)"
@@ -202,21 +209,86 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return EXIT_NOT_CERTIFIED
 
 
-def _verify_target(args: argparse.Namespace, norm: str) -> tuple[Any, str, float | None]:
-    """Build the plant of ``verify --example/--system``: its interconnection, title, delta."""
+def _verify_target(args: argparse.Namespace) -> tuple[Any, str, dict[str, Any] | None]:
+    """Return the plant of ``verify --example/--system``: interconnection, title and keys."""
     from .lft import build_lft
 
     if not (args.example or args.system):
         return None, "", None
     kw, title = _load_plant(args)
-    lft = build_lft((kw["A"], kw["B"]), kw["K"])
+    return build_lft((kw["A"], kw["B"]), kw["K"]), title, kw
+
+
+def _n_inputs(B: Any) -> int:
+    return int(np.atleast_2d(np.asarray(B, dtype=float)).shape[1])
+
+
+def _hinf_from_linf(delta: float, nu: int) -> float:
+    """Return an H-inf bound from ``||Delta||_{inf->inf} <= delta`` (``nu`` channels).
+
+    ``|Delta_ij(e^{jw})| <= ||delta_ij||_1 =: a_ij``, so ``||Delta||_Hinf <= ||a||_2 <=
+    sqrt(||a||_1 ||a||_inf) <= sqrt(nu) ||a||_inf = sqrt(nu) ||Delta||_{inf->inf}``; equal
+    bounds for ``nu = 1``.
+    """
+    if nu == 1:
+        return float(delta)
+    return math.nextafter(math.sqrt(nu) * float(delta), math.inf)
+
+
+def _uncovered(cert: Any, kw: dict[str, Any], title: str) -> str:
+    """Why the uncertainty stated by a plant file is not covered by ``cert`` (``""`` if it is).
+
+    The certificate holds for block-diagonal ``Delta`` with its blocks' bounds
+    (:meth:`~robust_oco_cert.Certificate.uncertainty_blocks`): a given ``Delta`` must be
+    decoupled between blocks (every Markov parameter and feedthrough exactly zero) with each
+    block's certified norm within its bound; a scalar ``delta`` says nothing of a structure and
+    covers only an unstructured certificate. In l2 a ``delta`` (an l-inf bound) is converted by
+    :func:`_hinf_from_linf`.
+    """
+    from .systems import as_system
+
+    blocks = cert.uncertainty_blocks()
+    if cert.weighted:
+        return ("the certificate is for a weighted P11 (Delta W^-1 bounded); a plant file has no "
+                "weight to check it with")
+    if "Delta" in kw:
+        D = as_system(kw["Delta"], "Delta")
+        for i, (rows, _) in enumerate(blocks):
+            for j, (cols, _) in enumerate(blocks):
+                if i != j and not _decoupled(D[list(rows), list(cols)]):
+                    return (f"its Delta couples channels {rows} and {cols}, which the "
+                            "certificate's block structure keeps apart")
+        for ch, bound in blocks:
+            need = _delta_bound(D[list(ch), list(ch)], cert.norm)
+            if not need <= bound:
+                return (f"the certificate covers ||Delta|| <= {bound!r} on channels {ch}, but "
+                        f"{title} needs {need!r} there")
     if "delta" in kw:
-        needed: float | None = float(kw["delta"])
-    elif "Delta" in kw:
-        needed = _delta_bound(kw["Delta"], norm)
-    else:
-        needed = None
-    return lft, title, needed
+        need = float(kw["delta"])
+        if cert.norm == "l2":
+            need = _hinf_from_linf(need, cert.nu)
+        if len(blocks) > 1:
+            return ("the certificate is for a block-diagonal Delta (channels "
+                    + ", ".join(f"{ch} <= {b!r}" for ch, b in blocks)
+                    + "); a scalar delta does not say that Delta has this structure: give "
+                    "Delta_A, Delta_B, Delta_C, Delta_D")
+        if not need <= blocks[0][1]:
+            return (f"the certificate covers ||Delta|| <= {float(cert.delta)!r}, but {title} "
+                    f"needs delta = {need!r}")
+    return ""
+
+
+def _decoupled(D: Any) -> bool:
+    """Whether the sub-system ``D`` is identically zero (feedthrough and Markov parameters)."""
+    if np.any(D.D):
+        return False
+    X = D.B
+    for _ in range(D.nstates):
+        if not np.any(D.C @ X):
+            X = D.A @ X
+            continue
+        return False
+    return True
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:

@@ -717,3 +717,47 @@ def test_broken_system_files_are_format_errors_not_internal_errors(name, content
     assert main(["certify", "--system", str(path)]) == 2
     err = capsys.readouterr().err
     assert "internal error" not in err and "Traceback" not in err
+
+
+def test_verify_checks_the_block_structure_of_a_structured_certificate(capsys, tmp_path):
+    """A certificate for Delta = diag(Delta_1, Delta_2), ||Delta_1|| <= 100, Delta_2 = 0, covers
+    neither a file's Delta = diag(0, -8) (unstable already with M = 0) nor a scalar delta (which
+    says nothing of the structure); a decoupled Delta within the block bounds it covers."""
+    A, B, K = np.diag([0.5, 0.9]), np.diag([0.01, 0.1]), np.diag([0.0, 0.15])
+    cert = max_beta(build_lft((A, B), K), [100.0, 0.0], blocks=[1, 1]).certificate
+    path = tmp_path / "cert.json"
+    path.write_text(cert.to_json())
+    base = {"A": A.tolist(), "B": B.tolist(), "K": K.tolist()}
+
+    def delta_file(D):
+        return _write(tmp_path, f"plant{abs(hash(str(D)))}.json",
+                      {**base, "Delta_A": [], "Delta_B": [[], []], "Delta_C": [[], []],
+                       "Delta_D": D})
+
+    for plant, needle in [
+        (delta_file([[0.0, 0.0], [0.0, -8.0]]), "covers ||Delta|| <= 0.0 on channels (1,)"),
+        (delta_file([[50.0, 0.0], [1e-3, 0.0]]), "couples channels (1,) and (0,)"),
+        (_write(tmp_path, "plant.json", {**base, "delta": 8.0}), "a scalar delta does not say"),
+    ]:
+        code, out, _ = _run(capsys, "verify", str(path), "--system", str(plant))
+        assert code == 1 and needle in out
+    code, out, _ = _run(capsys, "verify", str(path), "--system",
+                        str(delta_file([[-50.0, 0.0], [0.0, 0.0]])))
+    assert code == 0 and "verified for system file" in out
+    assert "blocks: channels (0,) <= 100.0, (1,) <= 0.0" in repr(cert)
+
+
+def test_an_l2_certificate_reads_a_files_delta_as_an_linf_bound(capsys, tmp_path):
+    """The file's delta bounds ||Delta||_inf->inf; for l2 the sound H-inf bound is sqrt(nu)
+    delta. Reference case: P_pq(1) = [[1, 1], [0, 0]] has ||P_pq||_Hinf = sqrt(2), and
+    Delta = [[d, 0], [d, 0]] with ||Delta||_inf->inf = d = 0.95 / sqrt(2) destabilises the
+    loop with M = 0 (eigenvalue 1.0859): reading d as the H-inf bound certified it."""
+    A, B, K = 0.5 * np.eye(2), np.eye(2), np.array([[-0.25, -0.25], [0.0, 0.0]])
+    d = 0.95 / np.sqrt(2.0)
+    D = np.array([[d, 0.0], [d, 0.0]])
+    assert np.abs(D).sum(axis=1).max() <= d and max(abs(np.linalg.eigvals(
+        A - B @ (np.eye(2) + D) @ K))) > 1.08
+    plant = _write(tmp_path, "plant.json", {"A": A.tolist(), "B": B.tolist(), "K": K.tolist(),
+                                            "delta": d})
+    code, out, _ = _run(capsys, "certify", "--system", str(plant), "--norm", "l2")
+    assert code == 1 and "sqrt(nu) ||Delta||_inf->inf" in out
