@@ -237,7 +237,7 @@ def lmi_beta_search(
     >>> cert.certified, round(cert.beta, 3), cert.verify()
     (True, 0.669, True)
     """
-    st = structure_of(lft, delta_l2, blocks, weight, "delta_l2")
+    st = structure_of(lft, delta_l2, blocks, weight, "delta_l2", norm="l2")
     H = check_H(H)
     rtol = check_positive(rtol, "rtol")
     beta_max = check_positive(beta_max, "beta_max")
@@ -478,7 +478,7 @@ def scaled_norm_l2(
     >>> round(sn.scaled_hinf.lower, 4), sn.gamma_infeasible <= sn.scaled_hinf.lower <= sn.gamma
     (0.9372, True)
     """
-    st = structure_of(lft, delta_l2, blocks, weight, "delta_l2")
+    st = structure_of(lft, delta_l2, blocks, weight, "delta_l2", norm="l2")
     beta = check_positive(beta, "beta")
     rtol = check_positive(rtol, "rtol")
     check_options(solver, "solver", SDP_SOLVERS)

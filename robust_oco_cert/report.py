@@ -354,8 +354,14 @@ def certify_margin(
     if uncertainty is not None:
         Dsys = as_system(uncertainty, "uncertainty")
         Dsys.check_stable("the uncertainty Delta")  # names it, not "system", when unstable
-        nd = hinf_norm(Dsys) if norm == "l2" else linf_induced_norm(Dsys)
+        # with a weight, delta bounds the weighted uncertainty Delta W^-1 (eq. what of the
+        # weighted P11), not Delta itself
+        Dw = Dsys if weight is None else _weighted_uncertainty(Dsys, weight, blocks, lft.nu,
+                                                               norm)
+        nd = _hinf_loosening(Dw) if norm == "l2" else linf_induced_norm(Dw)
         what = "||Delta||_inf (H-inf)" if norm == "l2" else "||Delta||"
+        if weight is not None:
+            what = "||Delta W^-1||_inf (H-inf)" if norm == "l2" else "||Delta W^-1||"
         if delta is None:
             delta, source = nd.upper, f"certified upper bound of {what}"
             delta_lower = nd.lower
@@ -408,3 +414,32 @@ def _wrap(line: str) -> str:
 
     return "\n".join(textwrap.wrap(line, 96, subsequent_indent=" " * 32,
                                     break_on_hyphens=False))
+
+
+def _weighted_uncertainty(Delta: Any, weight: Any, blocks: Any, nu: int, norm: str) -> Any:
+    """``Delta W^{-1}``: the uncertainty a weighted certificate bounds (``W`` biproper)."""
+    from .structure import _block_sizes, _weight_system
+    from .systems import series
+    from .weights import _inverse
+
+    W = _weight_system(weight, _block_sizes(blocks, nu), norm)
+    assert W is not None
+    if abs(np.linalg.det(W.D)) == 0.0:
+        raise InputError("the weight must be biproper (an invertible feedthrough) so that "
+                         "Delta W^-1 exists")
+    return series(_inverse(W), Delta)
+
+
+def _hinf_loosening(D: Any) -> Any:
+    """``hinf_norm(D)``, with a looser bracket when the default cannot be certified.
+
+    ``Delta W^{-1}`` has near pole-zero cancellations (all-pass with the minimum-phase weight),
+    whose bounded-real certificate may only verify with a gap of a few 1e-3; a looser bracket
+    is still a valid bound.
+    """
+    for rtol in (None, 2e-2):
+        try:
+            return hinf_norm(D) if rtol is None else hinf_norm(D, rtol=rtol)
+        except NumericalError:
+            continue
+    return hinf_norm(D, rtol=5e-2)

@@ -239,7 +239,7 @@ def certify(
     beta = check_nonnegative(beta, "beta", allow_inf=norm == "linf")
     if norm == "l2":
         _refuse(norm, method=method, norm_bound=norm_bound)
-        st = structure_of(lft, delta, blocks, weight, "delta")
+        st = structure_of(lft, delta, blocks, weight, "delta", norm="l2")
         return _l2_certificate(lft, st, lmi_certificate_at(st, beta, _sdp_solver(solver)))
     if _structured(blocks, weight):
         raise InputError("certify(norm='linf') takes one full uncertainty block; for blocks= "
@@ -464,7 +464,7 @@ def _max_beta_linf_structured(lft: Interconnection, delta: Any, *, blocks: Any, 
                               delta_lower: Any, norm_bound: Any) -> BetaResult:
     _refuse("linf with blocks= or weight=", H=H, delta_lower=delta_lower,
             norm_bound=norm_bound)
-    st = structure_of(lft, delta, blocks, weight, "delta")
+    st = structure_of(lft, delta, blocks, weight, "delta", norm="linf")
     method = "perron" if method is None else check_options(method, "method", ("perron", "lp"))
     margin = _check_strictness(strictness)
     nb = linf_induced_norm(st.P11, rtol=rtol, tail="per_row")
@@ -499,7 +499,7 @@ def _max_beta_l2(lft: Interconnection, delta: Any, *, blocks: Any, weight: Any, 
     r: L2Search = lmi_beta_search(lft, delta, H=1 if H is None else H, blocks=blocks,
                                   weight=weight, rtol=L2_RTOL if rtol is None else check_rtol(rtol),
                                   solver=sdp)
-    st = structure_of(lft, delta, blocks, weight, "delta")
+    st = structure_of(lft, delta, blocks, weight, "delta", norm="l2")
     d = tuple(1.0 if not math.isfinite(x) else float(x) for x in r.d_scales)
     dmax = float(np.max(st.delta))
     if not r.certified:

@@ -77,9 +77,17 @@ def _block_bounds(delta: Any, k: int, name: str) -> np.ndarray:
     return arr
 
 
-def _weight_system(weight: Any, sizes: tuple[int, ...]) -> DiscreteSystem | None:
+def _weight_system(weight: Any, sizes: tuple[int, ...], norm: str | None
+                   ) -> DiscreteSystem | None:
     if weight is None:
         return None
+    for w in weight if isinstance(weight, list | tuple) else [weight]:
+        if norm is not None and isinstance(w, UncertaintyWeight) and w.norm != norm:
+            raise InputError(
+                f"the weight was fitted in the {w.norm} norm (||Delta W^-1|| <= 1 there), but "
+                f"the certificate is in {norm}: fit it with fit_uncertainty_weight(..., "
+                f"norm={norm!r})"
+            )
     if isinstance(weight, UncertaintyWeight):
         weight = weight.weight
     if isinstance(weight, list | tuple) and len(sizes) > 1 and len(weight) == len(sizes):
@@ -122,7 +130,7 @@ def weighted_P11(lft: Interconnection, weight: Any) -> DiscreteSystem:
         Stable ``nu x nu`` weight ``W_Delta``.
     """
     check_interconnection(lft)
-    W = _weight_system(weight, (lft.nu,))
+    W = _weight_system(weight, (lft.nu,), None)
     assert W is not None
     return _apply_weight(lft, W)
 
@@ -186,13 +194,18 @@ class Structure:
         return [np.flatnonzero(self.col_of == b) for b in range(self.k)]
 
 
-def structure_of(lft: Any, delta: Any, blocks: Any, weight: Any, name: str) -> Structure:
-    """Return the :class:`Structure` of ``lft`` for per-block bounds ``delta`` (named ``name``)."""
+def structure_of(lft: Any, delta: Any, blocks: Any, weight: Any, name: str, *, norm: str
+                 ) -> Structure:
+    """Return the :class:`Structure` of ``lft`` for per-block bounds ``delta`` (named ``name``).
+
+    ``norm`` is that of the certificate: a fitted :class:`UncertaintyWeight` must bound
+    ``||Delta W^{-1}||`` in it.
+    """
     check_interconnection(lft)
     nu, nx = lft.nu, lft.nx
     sizes = _block_sizes(blocks, nu)
     dl = _block_bounds(delta, len(sizes), name)
-    W = _weight_system(weight, sizes)
+    W = _weight_system(weight, sizes, norm)
     P = lft.P11 if W is None else _apply_weight(lft, W)
     ids = np.repeat(np.arange(len(sizes)), sizes)
     M = len(sizes)

@@ -123,3 +123,24 @@ def test_l2_report_has_no_unproven_bracket_top():
     assert rep.result.beta_infeasible >= rep.beta  # the SDP's claim, still reported as such
     text = str(rep)
     assert "top of bracket" not in text and "no proven bracket top" in text
+
+
+def test_a_weight_is_used_in_its_own_norm_and_bounds_delta_w_inverse():
+    """A fitted weight bounds ||Delta W^-1|| in one norm: another norm is refused, and with
+    uncertainty= the certificate's delta is the certified ||Delta W^-1||, not ||Delta||
+    (which, on top of the weight, gave 0.041 instead of 1.56)."""
+    from robust_oco_cert import fit_uncertainty_weight
+    from robust_oco_cert.report import _weighted_uncertainty
+    from robust_oco_cert.weights import UncertaintyWeight
+
+    ex = lai_seiler()
+    W = fit_uncertainty_weight(ex.Delta)  # l2
+    assert isinstance(W, UncertaintyWeight) and W.norm == "l2"
+    with pytest.raises(InputError, match="fitted in the l2 norm .* certificate is in linf"):
+        certify_margin(ex.plant, ex.K, delta=1.0, weight=W, norm="linf")
+    rep = certify_margin(ex.plant, ex.K, uncertainty=ex.Delta, weight=W, norm="l2")
+    ratio = hinf_norm(_weighted_uncertainty(ex.Delta, W, None, 1, "l2"))
+    assert rep.certified and rep.delta == ratio.upper and ratio.lower <= W.bound <= 1.0
+    plain = certify_margin(ex.plant, ex.K, delta=ratio.upper, weight=W, norm="l2")
+    assert rep.beta == pytest.approx(plain.beta, rel=1e-5) and rep.beta > 1.5
+    assert "||Delta W^-1||" in str(rep)
