@@ -182,7 +182,7 @@ class FIRController:
         Q: Any = None, R: Any = None,
     ) -> None:
         P = as_plant(plant)
-        self.A, self.B = P.A, P.B
+        self.A, self.B, self.dt = P.A, P.B, P.dt
         self.nx, self.nu = P.A.shape[0], P.B.shape[1]
         if isinstance(H, bool) or not isinstance(H, int | np.integer) or not 1 <= H <= MAX_H:
             raise InputError(f"H must be an integer in [1, {MAX_H}]; found {H!r}")

@@ -72,7 +72,11 @@ LOOP_OUTPUT_CHANNELS: tuple[str, ...] = ("w_hat", "x", "p")
 WELL_POSEDNESS_MAX_COND = 1e12
 
 
-def _combine_dt(first: float | bool, second: float | bool, what: str) -> float | bool:
+def combine_dt(first: float | bool, second: float | bool, what: str) -> float | bool:
+    """Return the common sampling time of two systems (``True``: unspecified).
+
+    ``what`` names them in the :class:`InputError` raised when they differ.
+    """
     if isinstance(first, bool):
         return second
     if isinstance(second, bool) or first == second:
@@ -329,7 +333,7 @@ def build_lft(plant: Any, K: Any, *, estimator: Estimator | None = None) -> Inte
     E.check_dimensions(nx, nu)
     base = as_baseline(K, nx=nx, nu=nu)
     S = base.system
-    dt = _combine_dt(G.dt, S.dt, "the plant and K")
+    dt = combine_dt(G.dt, S.dt, "the plant and K")
     AK, BK, CK, DK = S.A, S.B, S.C, S.D
     ne, nk = E.nstates, S.nstates
 
@@ -427,7 +431,7 @@ def _close_upper(
     B_cl = np.vstack([Bw + Bq @ Qw, Bd @ Pw])
     C_cl = np.vstack([np.hstack([Cy + Dyq @ Qx, Dyq @ Qd]), np.hstack([Px, Pd])])
     D_cl = np.vstack([Dyw + Dyq @ Qw, Pw])
-    dt = _combine_dt(P.dt, Delta.dt, "the plant and the uncertainty")
+    dt = combine_dt(P.dt, Delta.dt, "the plant and the uncertainty")
     return DiscreteSystem(A_cl, B_cl, C_cl, D_cl, dt)
 
 

@@ -586,6 +586,11 @@ def _row_max(E: np.ndarray, *, down: bool) -> float:
 
 def _finish(lower_e: np.ndarray, upper_e: np.ndarray, tailb: np.ndarray, margin: np.ndarray,
             horizon: int, rho: float, rtol: float | None) -> NormBound:
+    if not (np.isfinite(upper_e).all() and np.isfinite(lower_e).all()):
+        raise NumericalError(
+            "the impulse-response sums overflow floating point (entries of the system near "
+            "1e308 after the exact scalings): rescale its input or output"
+        )
     lo = _row_max(lower_e, down=True)
     up = _row_max(upper_e, down=False)
     arrays = [np.array(a, dtype=float) for a in (lower_e, upper_e, tailb, margin)]

@@ -252,6 +252,7 @@ class OCOController:
         self._A, self._B, self._K = A_, B_, K_
         self._base = base
         self._nx, self._nu = nx, nu
+        self._dt = G.dt
         self._nk = 0 if base is None else base.nstates
         self._G, self._Apow, self._Gu, self._Fu = closed_loop_matrices(
             A_, B_, K_, None if base is None else base.system, Acl, self._H)
@@ -387,6 +388,11 @@ class OCOController:
     def nx(self) -> int:
         """Number of plant states."""
         return self._nx
+
+    @property
+    def dt(self) -> float | bool:
+        """Sampling time of the plant (``True``: unspecified)."""
+        return self._dt
 
     @property
     def nu(self) -> int:

@@ -343,6 +343,9 @@ def certify_margin(
     ('certified', 0.0534, 1.1789)
     """
     check_options(norm, "norm", NORMS)
+    if norm == "linf" and H is not None:
+        raise InputError(f"H={H!r} has no meaning with norm='linf' (the l-inf certificate bounds "
+                         "||M_t||_{inf->inf}, which covers every FIR length); leave it out")
     if delta is None and uncertainty is None:
         raise InputError("give delta (a bound on ||Delta||) or uncertainty (the uncertainty "
                          "system Delta(z))")

@@ -75,6 +75,7 @@ from .engines import (
 )
 from .exceptions import DimensionError, InputError
 from .learners import DisturbanceController, run_closed_loop
+from .lft import combine_dt
 from .oco import OCOController
 from .systems import DiscreteSystem, as_system
 
@@ -116,16 +117,23 @@ def _resolve_controller(controller: Any) -> OCOController | DisturbanceControlle
     )
 
 
-def _resolve_delta(Delta: Any, nu: int, name: str) -> DiscreteSystem | None:
+def _resolve_delta(Delta: Any, nu: int, name: str, dt: float | bool) -> DiscreteSystem | None:
+    """``Delta`` as a system acting on the plant input, sampled as the plant (``dt``)."""
     if Delta is None:
         return None
     D = as_system(Delta, name)
+    combine_dt(dt, D.dt, f"the controller's plant and {name}")
     if D.ninputs != nu or D.noutputs != nu:
         raise DimensionError(
             f"{name} must be an nu x nu = {nu} x {nu} system (it acts on the plant input); "
             f"found {D.noutputs} outputs and {D.ninputs} inputs"
         )
     return D
+
+
+def _plant_dt(controller: Any) -> float | bool:
+    """Return the sampling time of a controller's plant (``True``, unspecified, if none)."""
+    return getattr(controller, "dt", True)
 
 
 def _check_threshold(value: Any) -> float:
@@ -407,7 +415,7 @@ def simulate(
     ctrl = _resolve_controller(controller)
     check_options(engine, "engine", ENGINES)
     d = resolve_disturbance(disturbance, T, ctrl.nu, seed)
-    delta = _resolve_delta(uncertainty, ctrl.nu, "uncertainty")
+    delta = _resolve_delta(uncertainty, ctrl.nu, "uncertainty", _plant_dt(ctrl))
     thr = _check_threshold(divergence_threshold) * max(1.0, float(np.max(np.abs(d))))
     if not isinstance(ctrl, OCOController):
         if engine not in ("auto", "protocol"):
@@ -519,7 +527,8 @@ def beta_sweep(
     if not plants:
         raise InputError("plants must name at least one plant")
     names = tuple(str(k) for k in plants)
-    deltas = [_resolve_delta(v, ctrl.nu, f"plants[{k!r}]") for k, v in plants.items()]
+    deltas = [_resolve_delta(v, ctrl.nu, f"plants[{k!r}]", _plant_dt(ctrl))
+              for k, v in plants.items()]
     d = resolve_disturbance(disturbance, T, ctrl.nu, seed)
     thr = _check_threshold(divergence_threshold) * max(1.0, float(np.max(np.abs(d))))
     nP, nB = len(names), b.size

@@ -446,3 +446,10 @@ def test_solver_without_lp_is_refused(method):
     with pytest.raises(InputError, match="applies to method='lp' only"):
         roc.certify_margin((0.9, 0.1), 0.15, delta=1.0, method=method, solver="SCS")
     assert roc.max_beta(LFT, 1.0, method="lp", solver="SCS").status == "certified"
+
+
+def test_certify_margin_refuses_H_in_linf():
+    """H has no meaning for the l-inf certificate; it was silently ignored."""
+    with pytest.raises(roc.InputError, match="H=3 has no meaning with norm='linf'"):
+        roc.certify_margin((0.9, 0.1), 0.15, delta=1.0, H=3)
+    assert roc.certify_margin((0.9, 0.1), 0.15, delta=1.0, norm="l2", H=3).certified

@@ -776,3 +776,8 @@ def test_D_only_systems_are_exact(sys, N):
     nb = linf_induced_norm(sys)
     np.testing.assert_allclose(nb.entrywise_upper, N, rtol=1e-15)
     np.testing.assert_allclose(nb.entrywise_lower, N, rtol=1e-15)
+
+
+def test_an_overflowing_impulse_response_raises_instead_of_a_nan_bound():
+    with np.errstate(all="ignore"), pytest.raises(NumericalError, match="overflow"):
+        linf_induced_norm((0.9, 1e200, 1e200, 0.0), max_horizon=1000)

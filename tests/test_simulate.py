@@ -680,3 +680,15 @@ def test_sweep_with_lti_baseline_beta_zero_is_pure_baseline_feedback(imperfect):
         np.testing.assert_allclose(sw.cost[0, j], tr.cost, rtol=ENGINE_RTOL, atol=1e-9)
         assert sw.projection_steps[0, j] == tr.projection_steps
     assert sw.average_cost[0, 2] < sw.average_cost[0, 0]  # learning helps on the step
+
+
+def test_an_uncertainty_sampled_otherwise_than_the_plant_is_refused():
+    import control
+
+    c = OCOController(control.ss(0.9, 0.1, 1, 0, dt=0.1), 0.15, H=1, eta=1e-3, Q=1.0, R=0.1)
+    other = control.tf([0.1], [1, -0.5], dt=0.2)
+    with pytest.raises(InputError, match=r"different sampling times \(dt=0.1 and dt=0.2\)"):
+        simulate(c, uncertainty=other, T=10)
+    with pytest.raises(InputError, match="different sampling times"):
+        beta_sweep(c, [0.0], plants={"other": other}, T=10)
+    assert not simulate(c, uncertainty=control.tf([0.1], [1, -0.5], dt=0.1), T=10).diverged
