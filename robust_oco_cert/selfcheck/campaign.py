@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from .._validation import check_positive
-from ..certificate import Certificate
+from ..certificate import BlockMap, Certificate
 from ..exceptions import (
     CertificateFormatError,
     HorizonError,
@@ -152,6 +152,17 @@ def _tamper(tally: _Tally, cert: Certificate, beta_bad: float) -> None:
             tally.bad("tamper_accepted", "verify accepted a forged JSON certificate")
     except CertificateFormatError as exc:  # pragma: no cover - a digest we made must match
         tally.bad("tamper_accepted", f"forged JSON did not even parse: {exc}")
+    # a block map that hides the first u_oco column and w_hat row in a block of bound zero
+    n_out = cert.N_upper.shape[0]
+    nu = cert.nu
+    hidden = BlockMap(np.r_[np.zeros(nu, int), 1, np.full(n_out - nu - 1, 2)],
+                      np.r_[np.zeros(nu, int), 1, np.full(nu - 1, 2)],
+                      np.array([cert.delta, 0.0]))
+    moved = dataclasses.replace(cert, beta=beta_bad, blocks=hidden,
+                                d_scales=(cert.d_scales[0], 1e9, cert.d_scales[1]))
+    tally.counts["tampers"] += 1
+    if moved.verify(recompute_norms=False):
+        tally.bad("tamper_accepted", "verify accepted a block map that hides an M channel")
     # altered text without a new digest must not parse
     text = cert.to_json()
     altered = json.loads(text)
