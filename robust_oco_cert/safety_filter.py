@@ -251,7 +251,9 @@ class SafetyFilter:
             multiple of ``H``.
         InputError
             If ``M`` or ``W`` has a NaN or infinite entry (a learner that diverged), or the
-            proposed command ``M W`` overflows.
+            proposed command ``M W`` overflows with ``form="cvxpy"`` or ``beta = inf`` (the
+            other forms saturate it, the product being formed on a scale that does not
+            overflow).
         """
         M_ = np.asarray(M, dtype=float)
         W_ = np.asarray(W, dtype=float).reshape(-1)
@@ -261,20 +263,42 @@ class SafetyFilter:
                 f"M {M_.shape}, W {W_.shape}"
             )
         u_hat = M_ @ W_
+        overflow = False
         if not np.isfinite(u_hat).all():  # one check on the hot path: any NaN/inf reaches u_hat
             bad = [name for name, x in (("M (the proposed coefficients)", M_),
                                         ("W (the window)", W_)) if not np.isfinite(x).all()]
-            raise InputError(f"{bad[0]} has a NaN or infinite entry; nothing to filter" if bad
-                             else "the proposed command M W overflows; nothing to filter")
+            if bad:
+                raise InputError(f"{bad[0]} has a NaN or infinite entry; nothing to filter")
+            if self.form == "cvxpy" or math.isinf(self.beta):
+                raise InputError("the proposed command M W overflows; nothing to filter")
+            overflow = True  # finite but runaway proposals: exactly when the filter must act
         if self.form == "cvxpy":
             gains = _solve_cvxpy(M_, W_, u_hat, self.beta)
             u = gains @ W_
         else:
-            u = self.saturate(u_hat, W_)
+            u = self._saturate_overflow(M_, W_) if overflow else self.saturate(u_hat, W_)
             gains = (self._explicit if self.form == "explicit" else self._single_tap)(
                 M_, W_, u, u_hat)
         active = not np.array_equal(gains, M_)
         return FilterStep(command=u, gains=gains, proposed=u_hat, active=active)
+
+    def _saturate_overflow(self, M: np.ndarray, W: np.ndarray) -> np.ndarray:
+        """:meth:`saturate` of ``M W`` when that product overflows (``M``, ``W`` finite).
+
+        The product is formed with ``M`` scaled by an exact power of two, ``M W = 2^e (M 2^-e)
+        W``, and compared with the limit on the same scale.
+        """
+        e = math.frexp(float(np.abs(M).max()))[1]
+        v = np.ldexp(M, -e) @ W
+        r = self.limit(W)
+        if not (np.isfinite(v).all() and math.isfinite(r)):
+            raise InputError("the proposed command M W overflows even scaled (W is too large); "
+                             "nothing to filter")
+        r_s = math.ldexp(r, -e)  # the limit on the scale of v (may underflow to 0: r << M W)
+        if self.norm == "linf":
+            return np.where(np.abs(v) > r_s, np.sign(v) * r, np.ldexp(v, e))
+        n = math.sqrt(v @ v)
+        return v * (r / n) if n > r_s else np.ldexp(v, e)
 
     def _explicit(self, M: np.ndarray, W: np.ndarray, u: np.ndarray, u_hat: np.ndarray
                   ) -> np.ndarray:

@@ -202,10 +202,35 @@ def test_a_weighted_certificate_is_checked_for_the_plant_sizes():
         SafetyFilter.from_certificate(r, H=2).wrap(RLSController((A, B), np.zeros((2, 3)), H=2))
 
 
-def test_an_overflowing_command_is_refused():
-    f = SafetyFilter(0.5, H=1)
+@pytest.mark.parametrize("norm", ["linf", "l2"])
+@pytest.mark.parametrize("form", ["explicit", "saturation"])
+def test_a_runaway_proposal_whose_command_overflows_is_saturated(norm, form):
+    """Finite coefficients whose product M W overflows are what a filter must stop: the command
+    is saturated (on a scale that does not overflow) with the true signs, within the limit."""
+    rng = np.random.default_rng(3)
+    f = SafetyFilter(0.7, 2, norm=norm, form=form)
+    for _ in range(20):
+        M, W = rng.standard_normal((2, 2)) * 1e256, rng.standard_normal(2) * 1e100
+        with np.errstate(over="ignore", invalid="ignore"):
+            st = f.filter(M, W)
+        r, true_dir = f.limit(W), np.ldexp(M, -900) @ W  # M W / 2^900, exactly signed
+        assert np.all(np.isfinite(st.command)) and np.all(np.isfinite(st.gains))
+        if norm == "linf":
+            assert np.array_equal(st.command, np.sign(true_dir) * r)
+            assert np.abs(st.gains).sum(axis=1).max() <= 0.7 * (1 + 1e-12)
+        else:
+            assert np.linalg.norm(st.command) == pytest.approx(r, rel=1e-12)
+            assert np.allclose(st.command / r, true_dir / np.linalg.norm(true_dir), rtol=1e-9)
+            assert np.linalg.norm(st.gains, 2) <= 0.7 * (1 + 1e-12)
+        np.testing.assert_allclose(st.gains @ W, st.command, rtol=1e-9)
+
+
+def test_an_overflow_that_scaling_cannot_avoid_is_refused():
+    with np.errstate(over="ignore"), pytest.raises(InputError, match="overflows even scaled"):
+        SafetyFilter(0.5, H=1).filter(np.array([[1e300, 1e300]]), np.array([1.7e308, 1.7e308]))
     with np.errstate(over="ignore"), pytest.raises(InputError, match="M W overflows"):
-        f.filter(np.array([[1e300, 1e300]]), np.array([1e300, 1e300]))
+        SafetyFilter(0.5, H=1, form="cvxpy").filter(np.array([[1e300, 1e300]]),
+                                                     np.array([1e300, 1e300]))
 
 
 def test_known_delta_and_boundary_licences_hold_for_their_own_loop_only():
