@@ -220,25 +220,35 @@ _EIG_CACHE: dict[tuple[tuple[int, ...], bytes], np.ndarray] = {}
 def eigenvalues(A: np.ndarray) -> np.ndarray:
     """Eigenvalues of the square float matrix ``A`` (read-only array).
 
-    A triangular ``A`` gives its diagonal exactly; a large ``A`` is looked up by content first,
+    A triangular ``A`` gives its diagonal exactly. Otherwise ``A`` is balanced first (a
+    similarity by powers of two, exact: entries scaled like ``1e-300`` and ``1e300`` otherwise
+    hide an eigenvalue of modulus 1.1 as 0.5). A large ``A`` is looked up by content first,
     since building a loop, checking its stability and bounding its norm meet the same
     ``A - B K`` several times (the last few matrices are kept).
     """
     if not np.any(np.tril(A, -1)) or not np.any(np.triu(A, 1)):
         out = np.diag(A).copy()
     elif A.shape[0] < EIG_CACHE_MIN:
-        out = np.linalg.eigvals(A)
+        out = _balanced_eigvals(A)
     else:
         key = (A.shape, hashlib.blake2b(np.ascontiguousarray(A).tobytes(), digest_size=16)
                .digest())
         out = _EIG_CACHE.get(key)
         if out is None:
-            out = np.linalg.eigvals(A)
+            out = _balanced_eigvals(A)
             if len(_EIG_CACHE) >= 4:
                 _EIG_CACHE.pop(next(iter(_EIG_CACHE)))
             _EIG_CACHE[key] = out
     out.setflags(write=False)
     return out
+
+
+def _balanced_eigvals(A: np.ndarray) -> np.ndarray:
+    from scipy.linalg import matrix_balance  # lazy: keeps the package import light
+
+    with np.errstate(invalid="ignore"):  # scipy casts its unused permutation output
+        Ab = matrix_balance(A, permute=False)[0]
+    return np.linalg.eigvals(Ab if np.isfinite(Ab).all() else A)
 
 
 def spectral_radius(A: np.ndarray) -> float:

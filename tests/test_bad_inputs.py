@@ -453,3 +453,12 @@ def test_certify_margin_refuses_H_in_linf():
     with pytest.raises(roc.InputError, match="H=3 has no meaning with norm='linf'"):
         roc.certify_margin((0.9, 0.1), 0.15, delta=1.0, H=3)
     assert roc.certify_margin((0.9, 0.1), 0.15, delta=1.0, norm="l2", H=3).certified
+
+
+def test_an_unstable_loop_hidden_by_extreme_scaling_is_found():
+    """Entries 1e-300 and 0.36e300 hide the eigenvalue 1.1 of A from LAPACK (it returns 0.5,
+    0.5); balanced first (an exact power-of-two similarity) the loop is refused, not
+    certified."""
+    A = np.array([[0.5, 1e-300], [0.36e300, 0.5]])
+    with pytest.raises(roc.NotStabilizingError, match="eigenvalue 1.1 "):
+        roc.certify_margin((A, [[1.0], [0.0]]), np.zeros((1, 2)), delta=0.1)
