@@ -54,6 +54,7 @@ References
 
 from __future__ import annotations
 
+import math
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -216,6 +217,14 @@ class FIRController:
     def shape(self) -> tuple[int, int]:
         """Shape ``(nu, nx·H)`` of the coefficients ``M_t``."""
         return self.nu, self.nx * self.H
+
+    @property
+    def beta(self) -> float:
+        """Bound on ``‖M_t‖``: 0 for the base (``M_t = 0``), ``inf`` once overridden.
+
+        A subclass that overrides :meth:`propose` (the learners) has no bound.
+        """
+        return 0.0 if type(self).propose is FIRController.propose else math.inf
 
     def reset(self) -> None:
         """Forget everything learned (the base has nothing to forget)."""

@@ -242,3 +242,10 @@ def test_protocol_engine_reports_an_overflow_as_divergence():
     r = run_closed_loop(Checking((ex.A, ex.B), ex.K, H=1), boom, np.ones((50, 1)), math.inf)
     t = int(r["diverged_at"][0])
     assert 0 < t < 50 and np.all(np.isfinite(r["x"][0, :t]))
+
+
+def test_the_base_controller_reports_beta_0_and_a_learner_none():
+    ex = lai_seiler("output")
+    assert FIRController(ex.plant, ex.K, H=2).beta == 0.0  # it proposes M_t = 0
+    assert RLSController(ex.plant, ex.K, H=2).beta == math.inf  # no constraint on its gains
+    assert simulate(FIRController(ex.plant, ex.K, H=2), T=20).beta == 0.0
