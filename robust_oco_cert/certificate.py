@@ -194,11 +194,13 @@ class Certificate:
         """
         nu = self.nu
         if self.norm == "l2" and self.lmi is not None:
-            active = np.flatnonzero(self.lmi.scales > 0)
-            owner = np.full(nu, -1)
-            q = self.lmi.keep_rows < nu
-            owner[self.lmi.keep_rows[q]] = active[self.lmi.row_of[q]]
-            bounds = self.lmi.scales
+            bad = _invalid_claim(self)
+            if bad:
+                raise CertificateFormatError(f"the certificate's structure is invalid: {bad}")
+            assert self.P11 is not None
+            maps = _l2_maps(self.lmi, self.P11.noutputs, self.P11.ninputs)
+            assert not isinstance(maps, str)
+            owner, bounds = maps[0][:nu], self.lmi.scales
         elif self.blocks is not None:
             owner, bounds = np.asarray(self.blocks.row_of[:nu]), self.blocks.scales
         else:
@@ -258,9 +260,9 @@ class Certificate:
             whose = "your P11"
         if self.norm == "l2":
             assert self.lmi is not None
-            why = self.lmi.verify(None if against is None else P11)
-            if not why and against is not None:
-                why = _l2_layout_error(self, P11.noutputs, P11.ninputs)
+            assert P11 is not None  # _invalid_claim: an l2 certificate stores its P11
+            why = self.lmi.verify(P11)  # the LMI on the stored or your P11
+            why = why or _l2_layout_error(self, P11.noutputs, P11.ninputs)
             return Verification(not why, math.nan, why)
         assert self.N_upper is not None
         gamma = _certified_scaled_norm(self, self.N_upper)
@@ -445,9 +447,9 @@ def _invalid_claim(cert: Certificate) -> str:
                 and float(np.max(lmi.scales[:-1])) == cert.delta):
             return (f"beta = {cert.beta!r} and delta = {cert.delta!r} are not the bounds the "
                     f"stored LMI proves ({lmi.scales.tolist()})")
-        n_out = (cert.P11.noutputs if cert.P11 is not None
-                 else int(np.max(lmi.keep_rows, initial=-1)) + 1)
-        return _l2_layout_error(cert, n_out, 2 * nu)
+        if cert.P11 is None:
+            return "an l2 certificate needs the P11 its LMI was solved for"
+        return _l2_layout_error(cert, cert.P11.noutputs, cert.P11.ninputs)
     if cert.N_upper is None:
         return "an l-inf certificate needs N_upper"
     N = np.asarray(cert.N_upper, dtype=float)
@@ -497,22 +499,35 @@ def _layout_error(nu: Any, row_of: np.ndarray, col_of: np.ndarray, k: int) -> st
     return ""
 
 
+def _l2_maps(lmi: Any, n_out: int, n_in: int) -> tuple[np.ndarray, np.ndarray] | str:
+    """Block of every row and column of the full ``P11`` (``-1``: removed) from the LMI data.
+
+    Returns the reason instead when the kept indices are not strictly increasing indices of a
+    ``P11`` of this size, or do not match the block maps.
+    """
+    active = np.flatnonzero(lmi.scales > 0)
+    for keep, of, n in ((lmi.keep_rows, lmi.row_of, n_out), (lmi.keep_cols, lmi.col_of, n_in)):
+        if keep.size != of.size or (keep.size and not (keep[0] >= 0 and keep[-1] < n
+                                                       and np.all(np.diff(keep) > 0))):
+            return ("the LMI's kept rows and columns are not increasing indices of P11 that "
+                    "match its block maps")
+        if of.size and not (of.min() >= 0 and of.max() < active.size):
+            return "the LMI's block maps name blocks it does not have"
+    rows, cols = np.full(n_out, -1), np.full(n_in, -1)
+    rows[lmi.keep_rows] = active[lmi.row_of]
+    cols[lmi.keep_cols] = active[lmi.col_of]
+    return rows, cols
+
+
 def _l2_layout_error(cert: Certificate, n_out: int, n_in: int) -> str:
     """:func:`_layout_error` for the LMI data of an l2 certificate on a ``P11`` of this size."""
     lmi = cert.lmi
     assert lmi is not None
     k = lmi.scales.size
-    active = np.flatnonzero(lmi.scales > 0)
-    rows, cols = np.full(n_out, -1), np.full(n_in, -1)
-    try:
-        rows[lmi.keep_rows] = active[lmi.row_of]
-        cols[lmi.keep_cols] = active[lmi.col_of]
-    except IndexError:
-        return "the LMI's kept rows, columns or blocks lie outside P11 and its blocks"
-    if lmi.keep_rows.size != lmi.row_of.size or lmi.keep_cols.size != lmi.col_of.size \
-            or np.unique(lmi.keep_rows).size != lmi.keep_rows.size \
-            or np.unique(lmi.keep_cols).size != lmi.keep_cols.size:
-        return "the LMI's kept rows and columns do not match its block maps"
+    maps = _l2_maps(lmi, n_out, n_in)
+    if isinstance(maps, str):
+        return maps
+    rows, cols = maps
     if lmi.scales[-1] > 0 and not (np.all(rows[cert.nu:] == k - 1)
                                    and np.all(cols[cert.nu:] == k - 1)):
         return ("the LMI does not keep every w_hat row and u_oco column of P11 in the M_LTV "

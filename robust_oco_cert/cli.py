@@ -240,9 +240,9 @@ def _uncovered(cert: Any, kw: dict[str, Any], title: str) -> str:
 
     The certificate holds for block-diagonal ``Delta`` with its blocks' bounds
     (:meth:`~robust_oco_cert.Certificate.uncertainty_blocks`): a given ``Delta`` must be
-    decoupled between blocks (every Markov parameter and feedthrough exactly zero) with each
-    block's certified norm within its bound; a scalar ``delta`` says nothing of a structure and
-    covers only an unstructured certificate. In l2 a ``delta`` (an l-inf bound) is converted by
+    decoupled between blocks (structurally: no path from one block's inputs to another's
+    outputs, :func:`_decoupled`) with each block's certified norm within its bound; a scalar
+    ``delta`` says nothing of a structure and covers only an unstructured certificate. In l2 a ``delta`` (an l-inf bound) is converted by
     :func:`_hinf_from_linf`.
     """
     from .systems import as_system
@@ -279,16 +279,21 @@ def _uncovered(cert: Any, kw: dict[str, Any], title: str) -> str:
 
 
 def _decoupled(D: Any) -> bool:
-    """Whether the sub-system ``D`` is identically zero (feedthrough and Markov parameters)."""
+    """Return whether the sub-system ``D`` is structurally zero.
+
+    Zero feedthrough and no path from its inputs through the states to its outputs: a property
+    of the nonzero pattern, so no rounding (an underflowing Markov parameter) hides a coupling.
+    """
     if np.any(D.D):
         return False
-    X = D.B
+    reach = np.any(D.B != 0, axis=1)  # states an input reaches
+    step = D.A != 0
     for _ in range(D.nstates):
-        if not np.any(D.C @ X):
-            X = D.A @ X
-            continue
-        return False
-    return True
+        grown = reach | np.any(step[:, reach], axis=1)
+        if np.array_equal(grown, reach):
+            break
+        reach = grown
+    return not np.any(D.C[:, reach] != 0)
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:

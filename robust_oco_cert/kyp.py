@@ -213,9 +213,9 @@ class LMIData:
                 return (f"the certificate's LMI is for a P11 with {self.X.shape[0]} states and "
                         f"{self.P.noutputs} x {self.P.ninputs} channels; yours has "
                         f"{P.nstates} states and {P.noutputs} x {P.ninputs}")
-        if P.nstates == 0:
-            return ""
         active = np.flatnonzero(self.scales > 0)
+        if active.size == 0:  # every block removed: nothing is left to bound
+            return ""
         if not (np.all(np.isfinite(self.mu[active])) and np.all(self.mu[active] > 0)
                 and np.all(np.isfinite(self.X))):
             return "the stored multipliers must be positive and finite, X finite"

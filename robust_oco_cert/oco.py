@@ -50,6 +50,7 @@ from .opgd import (
 )
 from .projections import (
     PROJECTIONS,
+    check_licence,
     constraint_from_certificate,
     gain_norm,
     project,
@@ -661,6 +662,7 @@ class OCOController:
         R: Any,
         H: int | None = None,
         projection: str | None = None,
+        weight: Any = None,
         **options: Any,
     ) -> OCOController:
         """Build a controller whose gains stay in the set a certificate licenses.
@@ -686,14 +688,18 @@ class OCOController:
         projection : str, optional
             A projection of the certificate's norm (:data:`~robust_oco_cert.projections.
             PROJECTIONS`); default ``"exact"`` (ℓ∞) or ``"spectral"`` (ℓ2).
+        weight : system or UncertaintyWeight, optional
+            ``W_Delta`` of a weighted certificate (required for one).
         **options
             Other constructor arguments (``estimator``, ``ideal_index``, ``M0``, ``learn``).
 
         Raises
         ------
         InputError
-            If the certificate is not certified, ``H`` is missing or disagrees, or the
-            projection's norm is not the certificate's.
+            If the certificate is not certified, ``H`` is missing or disagrees, the
+            projection's norm is not the certificate's, or the certificate does not hold for
+            this plant, baseline and estimator
+            (:func:`~robust_oco_cert.projections.check_licence`).
 
         Examples
         --------
@@ -708,5 +714,9 @@ class OCOController:
         if H_ is None:
             raise InputError("H is required with an l-inf certificate (it holds for any H)")
         method = projection_for(norm, projection)
-        return cls(plant, K, H=H_, eta=eta, Q=Q, R=R, beta=beta, projection=method,
-                   **options)
+        out = cls(plant, K, H=H_, eta=eta, Q=Q, R=R, beta=beta, projection=method, **options)
+        from .lft import build_lft  # lazy: lft is built on this module's neighbours
+
+        check_licence(cert, build_lft((out.A, out.B), out.baseline, estimator=out.estimator),
+                      H=H_, weight=weight)
+        return out

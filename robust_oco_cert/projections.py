@@ -50,6 +50,7 @@ __all__ = [
     "CVXPY_SOLVER_OPTIONS",
     "PROJECTIONS",
     "PROJECTION_METHODS",
+    "check_licence",
     "constraint_from_certificate",
     "gain_norm",
     "induced_inf_norm",
@@ -639,3 +640,53 @@ def constraint_from_certificate(
         )
     H_ = int(check_positive(H, "H"))
     return beta / math.sqrt(H_), norm, H_
+
+
+def check_licence(cert: Any, lft: Any, *, H: int, weight: Any = None) -> None:
+    """Raise :class:`InputError` unless ``cert`` licenses ``H``-tap gains for the loop ``lft``.
+
+    A :class:`~robust_oco_cert.certificate.Certificate` (or a result holding one) is verified
+    against ``lft``'s ``P11`` (a weighted one against ``weighted_P11(lft, weight)``, so its
+    ``weight`` must be given); a known-Delta result or a stability boundary must have been
+    computed for the same nominal loop (the same matrices), a boundary also for the same
+    ``H``.
+
+    Parameters
+    ----------
+    cert : Certificate, BetaResult, KnownDeltaResult or StabilityBoundary
+    lft : Interconnection
+        The loop the gains will run in (:func:`~robust_oco_cert.lft.build_lft`).
+    H : int
+        Their FIR length.
+    weight : system or UncertaintyWeight, optional
+        ``W_Delta`` of a weighted certificate.
+    """
+    from .boundary import StabilityBoundary
+    from .certificate import Certificate
+    from .search_results import KnownDeltaResult
+    from .structure import weighted_P11
+
+    if isinstance(cert, StabilityBoundary | KnownDeltaResult):
+        if isinstance(cert, StabilityBoundary) and H != cert.loop.H:
+            raise InputError(f"the stability boundary is for gains of FIR length H = "
+                             f"{cert.loop.H}; it does not license H = {H}")
+        a, b = getattr(cert.nominal, "P", None), lft.P
+        if a is None or not all(np.array_equal(getattr(a, k), getattr(b, k)) for k in "ABCD"):
+            raise InputError(
+                f"cert ({type(cert).__name__}) was computed for another nominal loop (plant, "
+                "baseline or estimator) than this one; compute it for this plant"
+            )
+        return
+    inner = getattr(cert, "certificate", cert)  # a BetaResult's
+    if not isinstance(inner, Certificate):
+        raise InputError(
+            "cert must be a Certificate, a BetaResult, a KnownDeltaResult or a StabilityBoundary "
+            f"(results that can be checked against the plant); found {type(cert).__name__}. "
+            "For a bound you vouch for yourself, pass beta directly"
+        )
+    if inner.weighted and weight is None:
+        raise InputError("the certificate is for a weighted P11: pass its weight= (W_Delta) so "
+                         "that it can be checked against this plant")
+    v = inner.verify(against=weighted_P11(lft, weight) if inner.weighted else lft)
+    if not v:
+        raise InputError(f"cert does not hold for this plant: {v.reason}")

@@ -70,7 +70,12 @@ from ._solvers import ProblemCache, solve, solver_name
 from ._validation import check_nonnegative, check_options
 from .exceptions import DimensionError, InputError, SolverError
 from .learners import DisturbanceController, window
-from .projections import CVXPY_SOLVER_OPTIONS, constraint_from_certificate, project_rows_l1
+from .projections import (
+    CVXPY_SOLVER_OPTIONS,
+    check_licence,
+    constraint_from_certificate,
+    project_rows_l1,
+)
 
 if TYPE_CHECKING:
     import cvxpy as cp
@@ -153,10 +158,12 @@ class SafetyFilter:
         #: The certificate the filter was built from (:meth:`from_certificate`), else ``None``;
         #: :meth:`wrap` checks that it holds for the wrapped controller's plant.
         self.certificate: Any = None
+        #: The weight ``W_Delta`` of a weighted certificate (:meth:`from_certificate`).
+        self.weight: Any = None
 
     @classmethod
     def from_certificate(
-        cls, cert: Any, *, H: int | None = None, form: str = "explicit"
+        cls, cert: Any, *, H: int | None = None, form: str = "explicit", weight: Any = None
     ) -> SafetyFilter:
         """Build the filter of the set a certificate licenses.
 
@@ -167,13 +174,16 @@ class SafetyFilter:
         :class:`~robust_oco_cert.certificate.Certificate` is verified from its stored data.
 
         The certificate is kept: :meth:`wrap` checks that it holds for the plant of the
-        controller it wraps.
+        controller it wraps (:func:`~robust_oco_cert.projections.check_licence`); a weighted
+        certificate needs its ``weight`` for that check.
 
         Raises
         ------
         InputError
-            If the certificate is not certified or does not verify, or ``H`` is missing (ℓ∞)
-            or disagrees (ℓ2, or a stability boundary of another ``H``).
+            If the certificate is not certified or does not verify, ``H`` is missing (ℓ∞) or
+            disagrees (ℓ2, or a stability boundary of another ``H``), ``cert`` is not a result
+            that can be checked against a plant, or a weighted certificate comes without its
+            ``weight``.
 
         Examples
         --------
@@ -184,6 +194,7 @@ class SafetyFilter:
         """
         from .boundary import StabilityBoundary
         from .certificate import Certificate
+        from .search_results import KnownDeltaResult
 
         beta, norm, H_ = constraint_from_certificate(cert, H=H)
         if H_ is None:
@@ -196,8 +207,17 @@ class SafetyFilter:
             v = inner.verify(recompute_norms=False)
             if not v:
                 raise InputError(f"the certificate does not verify: {v.reason}")
+            if inner.weighted and weight is None:
+                raise InputError("the certificate is for a weighted P11: pass its weight= "
+                                 "(W_Delta) so that wrap can check it against the plant")
+        elif not isinstance(cert, StabilityBoundary | KnownDeltaResult):
+            raise InputError(
+                "cert must be a Certificate, a BetaResult, a KnownDeltaResult or a "
+                f"StabilityBoundary (results that wrap can check against the plant); found "
+                f"{type(cert).__name__}. For a bound you vouch for, use SafetyFilter(beta, H)"
+            )
         out = cls(beta, H_, norm=norm, form=form)
-        out.certificate = cert
+        out.certificate, out.weight = cert, weight
         return out
 
     def replace(self, **changes: Any) -> SafetyFilter:
@@ -208,7 +228,7 @@ class SafetyFilter:
         kw = {"beta": self.beta, "H": self.H, "norm": self.norm, "form": self.form, **changes}
         out = SafetyFilter(kw.pop("beta"), kw.pop("H"), **kw)
         if (out.beta, out.H, out.norm) == (self.beta, self.H, self.norm):
-            out.certificate = self.certificate
+            out.certificate, out.weight = self.certificate, self.weight
         return out
 
     def __repr__(self) -> str:
@@ -355,45 +375,17 @@ class SafetyFilter:
         return FilteredController(controller, self)
 
     def check_plant(self, controller: DisturbanceController) -> None:
-        """Raise :class:`InputError` if the certificate does not hold for ``controller``'s plant."""
-        cert = getattr(self.certificate, "certificate", self.certificate)  # a BetaResult's
-        if cert is None:
+        """Raise :class:`InputError` if the certificate does not hold for ``controller``'s plant.
+
+        :func:`~robust_oco_cert.projections.check_licence` on the controller's loop.
+        """
+        if self.certificate is None:
             return
-        from .certificate import Certificate
         from .lft import build_lft
 
-        nx, nu = controller.nx, controller.nu
-        nominal = getattr(self.certificate, "nominal", None)  # known-Delta result, boundary
-        if (isinstance(cert, Certificate) and not cert.weighted) or nominal is not None:
-            lft = build_lft((controller.A, controller.B), controller.baseline,
-                            estimator=controller.estimator)
-        if isinstance(cert, Certificate) and not cert.weighted:
-            v = cert.verify(against=lft)
-            if not v:
-                raise InputError(f"cert does not hold for the controller's plant: {v.reason}")
-            return
-        if nominal is not None:  # the bound is for one loop: the same matrices, exactly
-            a, b = nominal.P, lft.P
-            if not all(np.array_equal(getattr(a, k), getattr(b, k)) for k in "ABCD"):
-                raise InputError(
-                    f"cert ({type(self.certificate).__name__}) was computed for another nominal "
-                    "loop (plant, baseline or estimator) than the controller's; compute it for "
-                    "this controller's plant"
-                )
-            return
-        # a weighted certificate holds for the weighted P11 (its weight is not stored with the
-        # controller), a known-Delta result stores no plant: the sizes are checked
-        if isinstance(cert, Certificate):
-            size = (cert.nu, (cert.P11.noutputs - cert.nu) if cert.P11 is not None else nx)
-        else:
-            bound = getattr(cert, "norm_bound", None)  # KnownDeltaResult: T is nx x nu
-            shape = getattr(getattr(bound, "entrywise_upper", None), "shape", None)
-            size = (nu, nx) if shape is None else (int(shape[1]), int(shape[0]))
-        if size != (nu, nx):
-            raise InputError(
-                f"cert is for a plant with nx = {size[1]} states and nu = {size[0]} inputs; "
-                f"the controller's has nx = {nx} and nu = {nu}"
-            )
+        lft = build_lft((controller.A, controller.B), controller.baseline,
+                        estimator=controller.estimator)
+        check_licence(self.certificate, lft, H=self.H, weight=self.weight)
 
 
 class FilteredController:

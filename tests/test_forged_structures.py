@@ -78,3 +78,48 @@ def test_genuine_structured_certificates_still_verify(norm):
     rep = certify_margin((A, B), K, uncertainty=_delta(), norm=norm)
     cert = Certificate.from_json(rep.certificate.to_json())
     assert cert.verify() and cert.verify(against=lft)
+
+
+def _paper_l2_body() -> dict:
+    from robust_oco_cert import max_beta
+
+    return max_beta(build_lft((0.9, 0.1), 0.15), 1.0, norm="l2").certificate.to_dict()
+
+
+def test_an_l2_lmi_with_aliased_or_static_data_is_refused():
+    """A kept row -1 (numpy's alias of the last w_hat row) made channel 0 report the M bound;
+    an LMI for a 0-state system was not compared with the stored P11 (and a 0-state system
+    passed without its D being checked)."""
+    lft = build_lft((0.9, 0.1), 0.15)
+    body = _paper_l2_body()
+    body["lmi"]["keep_rows"] = [0, -1]
+    aliased = _resign(body)
+    for v in (aliased.verify(), aliased.verify(against=lft)):
+        assert not v and "increasing indices of P11" in v.reason
+    body = _paper_l2_body()
+    body["beta"] = 1e6
+    body["lmi"].update(P={"A": [], "B": [[], []], "C": [[], []], "D": [[0.0, 0.0], [0.0, 0.0]]},
+                       X=[], scales=[1.0, 1e6])
+    static = _resign(body)
+    for v in (static.verify(), static.verify(against=lft)):
+        assert not v and "states" in v.reason
+    big_D = DiscreteSystem(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)),
+                           np.full((2, 2), 50.0))
+    v = static.verify(against=big_D)
+    assert not v and "fails its solver-free check" in v.reason
+
+
+def test_a_coupling_hidden_by_underflowing_markov_parameters_is_not_decoupled():
+    """Delta_10(z) = -60 z^-4 through gains 1e-300, 1e-300, 1e300, 1e300: every computed Markov
+    parameter underflows to 0, but a path exists, so the blocks are coupled."""
+    from robust_oco_cert.cli import _decoupled
+
+    n = 5
+    A = np.zeros((n, n))
+    for i, g in enumerate([1e-300, 1e-300, 1e300, 1e300]):
+        A[i + 1, i] = g
+    B, C = np.zeros((n, 2)), np.zeros((2, n))
+    B[0, 0], C[1, 4] = 1.0, -60.0
+    D = DiscreteSystem(A, B, C, np.zeros((2, 2)))
+    assert not _decoupled(D[[1], [0]])
+    assert _decoupled(D[[0], [1]]) and _decoupled(D[[0], [0]])

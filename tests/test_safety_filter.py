@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from robust_oco_cert import InputError, max_beta
 from robust_oco_cert.examples import lai_seiler
 from robust_oco_cert.learners import RLSController
+from robust_oco_cert.oco import OCOController
 from robust_oco_cert.safety_filter import SafetyFilter
 from robust_oco_cert.simulate import simulate
 
@@ -156,7 +157,7 @@ def test_a_certificate_for_another_plant_is_refused_at_wrap():
     B = 0.3 * np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5]])
     other = RLSController((A, B), np.zeros((2, 3)), H=3)
     for cert in (rep.certificate, rep):  # the certificate, and a report that holds one
-        with pytest.raises(InputError, match="cert does not hold for the controller's plant"):
+        with pytest.raises(InputError, match="cert does not hold for this plant"):
             SafetyFilter.from_certificate(cert, H=3).wrap(other)
     with pytest.raises(InputError, match="computed for another nominal loop"):
         SafetyFilter.from_certificate(rep.known_delta, H=3).wrap(other)
@@ -189,17 +190,54 @@ def test_non_finite_proposals_and_windows_are_refused():
         f.filter(np.array([[0.1, 0.1]]), np.array([np.inf, 1.0]))
 
 
-def test_a_weighted_certificate_is_checked_for_the_plant_sizes():
-    # its P11 carries the weight's states, which the controller does not know: sizes only
+def test_a_weighted_certificate_is_checked_with_its_weight():
+    """A weighted certificate holds for weighted_P11(lft, W): its weight is needed to check it
+    against the controller's plant (with sizes only, a flipped weighted flag licensed any plant
+    of the same sizes)."""
+    import dataclasses
+
+    from robust_oco_cert import certify_margin
+
     ex = lai_seiler()
-    r = max_beta(ex.lft(), 1.0, weight=([[0.5]], [[1.0]], [[0.5]], [[2.0]]))
+    W = ([[0.5]], [[1.0]], [[0.5]], [[2.0]])
+    r = max_beta(ex.lft(), 1.0, weight=W)
     assert r.certified and r.certificate.weighted
-    assert SafetyFilter.from_certificate(r, H=2).wrap(RLSController(ex.plant, ex.K, H=2)).beta \
-        == r.beta
+    with pytest.raises(InputError, match="pass its weight="):
+        SafetyFilter.from_certificate(r, H=2)
+    f = SafetyFilter.from_certificate(r, H=2, weight=W)
+    assert f.wrap(RLSController(ex.plant, ex.K, H=2)).beta == r.beta
     A = np.array([[0.6, 0.2, 0.0], [0.0, 0.5, 0.3], [0.1, 0.0, 0.4]])
     B = 0.3 * np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5]])
-    with pytest.raises(InputError, match="cert is for a plant with nx = 1 states and nu = 1"):
-        SafetyFilter.from_certificate(r, H=2).wrap(RLSController((A, B), np.zeros((2, 3)), H=2))
+    with pytest.raises(InputError, match="weight must be nu x nu = 2 x 2"):
+        f.wrap(RLSController((A, B), np.zeros((2, 3)), H=2))  # another plant: refused
+    with pytest.raises(InputError, match="cert does not hold for this plant"):
+        f.wrap(RLSController((0.99, 0.1), 0.05, H=2))
+    # a certificate of a benign plant with its flag flipped: checked, and refused
+    benign = certify_margin((0.5, 0.1), 0.0, delta=0.1).certificate
+    flipped = dataclasses.replace(benign, weighted=True)
+    g = SafetyFilter.from_certificate(flipped, H=1, weight=([[0.0]], [[0.0]], [[0.0]], [[1.0]]))
+    with pytest.raises(InputError, match="cert does not hold for this plant"):
+        g.wrap(RLSController((0.9, 0.1), 0.15, H=1))
+
+
+def test_only_results_that_can_be_checked_license_a_filter():
+    from types import SimpleNamespace as NS
+
+    with pytest.raises(InputError, match="For a bound you vouch for, use SafetyFilter"):
+        SafetyFilter.from_certificate(NS(certified=True, beta=1e9, norm="linf"), H=1)
+
+
+def test_oco_from_certificate_checks_the_certificate_against_its_plant():
+    from robust_oco_cert import certify_margin
+
+    ex, sc = lai_seiler("output"), lai_seiler("scaled")
+    rep = certify_margin(ex.plant, ex.K, uncertainty=ex.Delta)
+    kw = {"H": 1, "eta": 1e-3, "Q": 1.0, "R": 0.1}
+    assert OCOController.from_certificate(rep.certificate, ex.plant, ex.K, **kw).beta == rep.beta
+    with pytest.raises(InputError, match="cert does not hold for this plant"):
+        OCOController.from_certificate(rep.certificate, (0.99, 0.1), 0.05, **kw)
+    with pytest.raises(InputError, match="computed for another nominal loop"):
+        OCOController.from_certificate(rep.known_delta, sc.plant, sc.K, **kw)
 
 
 @pytest.mark.parametrize("norm", ["linf", "l2"])
