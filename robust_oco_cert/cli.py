@@ -242,8 +242,8 @@ def _uncovered(cert: Any, kw: dict[str, Any], title: str) -> str:
     (:meth:`~robust_oco_cert.Certificate.uncertainty_blocks`): a given ``Delta`` must be
     decoupled between blocks (structurally: no path from one block's inputs to another's
     outputs, :func:`_decoupled`) with each block's certified norm within its bound; a scalar
-    ``delta`` says nothing of a structure and covers only an unstructured certificate. In l2 a ``delta`` (an l-inf bound) is converted by
-    :func:`_hinf_from_linf`.
+    ``delta`` says nothing of a structure and covers only an unstructured certificate. In l2 a
+    ``delta`` (an l-inf bound) is converted by :func:`_hinf_from_linf`.
     """
     from .systems import as_system
 
