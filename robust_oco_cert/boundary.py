@@ -71,7 +71,7 @@ from .matrix_products import (
 )
 from .oco import MAX_H
 from .rounding import directed
-from .systems import as_plant
+from .systems import as_plant, as_system
 
 __all__ = [
     "SwitchedLoop",
@@ -328,9 +328,9 @@ class StabilityBoundary:
         less than the width of the bracket and is invisible in a short simulation.
     constant : ConstantGainSearch
         The constant-gain search.
-    nominal : Interconnection or None
-        The nominal interconnection (plant, baseline, estimator) of the loop; a safety filter
-        built from this result checks the wrapped controller against it.
+    uncertainty : DiscreteSystem or None
+        The known ``Δ`` the boundary is for; a safety filter built from this result rebuilds
+        the loop of the wrapped controller with it and re-checks the certificate there.
 
     Examples
     --------
@@ -356,7 +356,7 @@ class StabilityBoundary:
     growth: np.ndarray
     growth_beta: float
     constant: ConstantGainSearch
-    nominal: Any = field(default=None, repr=False)
+    uncertainty: Any = field(default=None, repr=False)
 
     @property
     def width(self) -> float:
@@ -926,5 +926,5 @@ def stability_boundary(
         beta=beta, beta_upper=b_up, certified=True, reason=reason, norm="linf", loop=loop,
         certificate=cert, jsr_upper=up, witness=() if seq is None else seq, witness_rate=rate,
         growth=read_only(growth), growth_beta=demo, constant=const,
-        nominal=build_lft(as_plant(plant), K, estimator=estimator),
+        uncertainty=as_system(uncertainty, "uncertainty"),
     )

@@ -30,7 +30,7 @@ import numpy as np
 from ._json import content_digest, from_json_float, jsonable
 from ._validation import as_finite_array, check_nonnegative, check_positive, read_only
 from .dscales import DEFAULT_STRICTNESS, block_sums, scaled_row_sums
-from .exceptions import CertificateFormatError
+from .exceptions import CertificateFormatError, InputError, NumericalError
 from .kyp import LMIData
 from .lft import Interconnection
 from .norms import linf_induced_norm
@@ -281,7 +281,11 @@ class Certificate:
             )
         if (recompute_norms or against is not None) and P11 is not None:
             tail = "common" if self.blocks is None else "per_row"
-            nb = linf_induced_norm(P11, rtol=self.norm_rtol, tail=tail)
+            try:
+                nb = linf_induced_norm(P11, rtol=self.norm_rtol, tail=tail)
+            except (InputError, NumericalError, ValueError) as exc:
+                return Verification(False, math.inf, f"the bounds on N cannot be recomputed "
+                                    f"from {whose} with norm_rtol = {self.norm_rtol!r}: {exc}")
             fresh = _certified_scaled_norm(self, nb.entrywise_upper)
             if not fresh < 1.0:
                 return Verification(
@@ -528,6 +532,9 @@ def _l2_layout_error(cert: Certificate, n_out: int, n_in: int) -> str:
     if isinstance(maps, str):
         return maps
     rows, cols = maps
+    owned = set(rows[: cert.nu].tolist()) & set(cols[: cert.nu].tolist())
+    if any(b not in owned for b in np.flatnonzero(lmi.scales[:-1] > 0)):
+        return "an uncertainty block of the LMI owns no channel of P11 (its bound proves nothing)"
     if lmi.scales[-1] > 0 and not (np.all(rows[cert.nu:] == k - 1)
                                    and np.all(cols[cert.nu:] == k - 1)):
         return ("the LMI does not keep every w_hat row and u_oco column of P11 in the M_LTV "

@@ -645,11 +645,14 @@ def constraint_from_certificate(
 def check_licence(cert: Any, lft: Any, *, H: int, weight: Any = None) -> None:
     """Raise :class:`InputError` unless ``cert`` licenses ``H``-tap gains for the loop ``lft``.
 
-    A :class:`~robust_oco_cert.certificate.Certificate` (or a result holding one) is verified
+    Each licence is re-checked for ``lft`` itself, never trusted for its stored numbers: a
+    :class:`~robust_oco_cert.certificate.Certificate` (or a result holding one) is verified
     against ``lft``'s ``P11`` (a weighted one against ``weighted_P11(lft, weight)``, so its
-    ``weight`` must be given); a known-Delta result or a stability boundary must have been
-    computed for the same nominal loop (the same matrices), a boundary also for the same
-    ``H``.
+    ``weight`` must be given); for a known-Delta result ``‖T‖`` is recomputed for ``lft`` with
+    its ``Δ`` and ``β ‖T‖ < 1`` checked; for a stability boundary (of the same ``H``) the loop
+    is rebuilt from ``lft`` and its ``Δ`` and the stored extremal norm checked on it. The last
+    two hold for the ``Δ`` they were computed with: whether the true plant has that ``Δ`` no
+    check can tell.
 
     Parameters
     ----------
@@ -661,21 +664,30 @@ def check_licence(cert: Any, lft: Any, *, H: int, weight: Any = None) -> None:
     weight : system or UncertaintyWeight, optional
         ``W_Delta`` of a weighted certificate.
     """
-    from .boundary import StabilityBoundary
+    from .boundary import StabilityBoundary, switched_loop
     from .certificate import Certificate
+    from .search import known_delta_beta
     from .search_results import KnownDeltaResult
     from .structure import weighted_P11
 
     if isinstance(cert, StabilityBoundary | KnownDeltaResult):
-        if isinstance(cert, StabilityBoundary) and H != cert.loop.H:
-            raise InputError(f"the stability boundary is for gains of FIR length H = "
-                             f"{cert.loop.H}; it does not license H = {H}")
-        a, b = getattr(cert.nominal, "P", None), lft.P
-        if a is None or not all(np.array_equal(getattr(a, k), getattr(b, k)) for k in "ABCD"):
-            raise InputError(
-                f"cert ({type(cert).__name__}) was computed for another nominal loop (plant, "
-                "baseline or estimator) than this one; compute it for this plant"
-            )
+        if cert.uncertainty is None:
+            raise InputError(f"cert ({type(cert).__name__}) does not record its uncertainty, so "
+                             "it cannot be checked for this loop")
+        if isinstance(cert, StabilityBoundary):
+            if H != cert.loop.H:
+                raise InputError(f"the stability boundary is for gains of FIR length H = "
+                                 f"{cert.loop.H}; it does not license H = {H}")
+            loop = switched_loop((lft.A, lft.B), lft.baseline, cert.uncertainty, H=H,
+                                 estimator=lft.estimator)
+            ok = loop.nz == cert.loop.nz and loop.n_vertices == cert.loop.n_vertices and \
+                cert.certificate.bound(loop.vertices(cert.beta)) < 1.0
+        else:
+            T = known_delta_beta(lft, cert.uncertainty, norm=cert.norm).norm_bound.upper
+            ok = T == 0.0 or cert.beta * T < 1.0
+        if not ok:
+            raise InputError(f"cert ({type(cert).__name__}, beta = {cert.beta!r}) does not hold "
+                             "for this loop with its uncertainty; compute it for this plant")
         return
     inner = getattr(cert, "certificate", cert)  # a BetaResult's
     if not isinstance(inner, Certificate):

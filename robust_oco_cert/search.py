@@ -575,7 +575,8 @@ def known_delta_beta(
     check_options(norm, "norm", NORMS)
     strictness = _check_strictness(strictness)
     rtol = check_rtol(rtol)
-    loop = closed_loop_with_delta(lft, as_system(uncertainty, "uncertainty"))
+    Dsys = as_system(uncertainty, "uncertainty")
+    loop = closed_loop_with_delta(lft, Dsys)
     if norm == "l2":
         nb: NormBound | HinfBound = hinf_norm(loop.T) if rtol is None else \
             hinf_norm(loop.T, rtol=rtol)
@@ -584,5 +585,5 @@ def known_delta_beta(
         nb = linf_induced_norm(loop.T, rtol=rtol, atol=KNOWN_DELTA_ATOL)
     beta = math.inf if nb.upper == 0 else (1.0 - strictness) / nb.upper
     top = math.inf if nb.lower == 0 else 1.0 / nb.lower
-    return KnownDeltaResult(beta, top, norm, nb, loop.spectral_radius, nominal=lft)
+    return KnownDeltaResult(beta, top, norm, nb, loop.spectral_radius, uncertainty=Dsys)
 

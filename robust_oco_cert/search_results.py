@@ -115,9 +115,9 @@ class KnownDeltaResult:
         The bracket of ``||T||`` (induced l-inf, or H-infinity).
     loop_spectral_radius : float
         Spectral radius of the true loop under the baseline.
-    nominal : Interconnection or None
-        The nominal interconnection the bound was computed for (a safety filter built from this
-        result checks the wrapped controller against it).
+    uncertainty : DiscreteSystem or None
+        The known ``Δ`` the bound is for; a safety filter built from this result recomputes
+        ``‖T‖`` for the wrapped controller's loop with it.
 
     Examples
     --------
@@ -133,7 +133,7 @@ class KnownDeltaResult:
     norm: str
     norm_bound: NormBound | HinfBound = field(repr=False)
     loop_spectral_radius: float
-    nominal: Any = field(default=None, repr=False)
+    uncertainty: Any = field(default=None, repr=False)
 
     @property
     def certified(self) -> bool:

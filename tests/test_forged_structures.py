@@ -15,7 +15,7 @@ import json
 import numpy as np
 import pytest
 
-from robust_oco_cert import Certificate, build_lft, certify_margin, lai_seiler
+from robust_oco_cert import Certificate, InputError, build_lft, certify_margin, lai_seiler
 from robust_oco_cert._json import content_digest
 from robust_oco_cert.kyp import lmi_data, solve_lmi
 from robust_oco_cert.structure import Structure
@@ -123,3 +123,42 @@ def test_a_coupling_hidden_by_underflowing_markov_parameters_is_not_decoupled():
     D = DiscreteSystem(A, B, C, np.zeros((2, 2)))
     assert not _decoupled(D[[1], [0]])
     assert _decoupled(D[[0], [1]]) and _decoupled(D[[0], [0]])
+
+
+def test_an_l2_block_that_owns_no_channel_cannot_raise_delta():
+    body = _paper_l2_body()
+    L = body["lmi"]
+    L["scales"], L["mu"] = [1.0, 100.0, L["scales"][1]], [L["mu"][0], 1.0, L["mu"][1]]
+    L["row_of"], L["col_of"] = [0, 2], [0, 2]
+    body["delta"], body["d_scales"] = 100.0, [body["d_scales"][0], 1.0, 1.0]
+    v = _resign(body).verify()
+    assert not v and "owns no channel" in v.reason
+
+
+def test_known_delta_and_boundary_licences_are_rechecked_for_the_loop():
+    """Licences are recomputed for the wrapped loop with their Delta, not trusted: a rewritten
+    beta (genuine 16.9, claimed 1000; M_t = -100 gives spectral radius 5.0 with Delta = 0.5)
+    or a result of another plant is refused."""
+    import dataclasses
+
+    from robust_oco_cert import (
+        OCOController,
+        RLSController,
+        SafetyFilter,
+        known_delta_beta,
+        stability_boundary,
+    )
+
+    lft = build_lft((0.9, 0.1), 0.15)
+    kd = known_delta_beta(lft, 0.5)
+    sb = stability_boundary((0.9, 0.1), 0.15, 0.5, lift=1, n_constant=0, T=10)
+    other = stability_boundary((0.5, 0.01), 0.0, 0.5, lift=1, n_constant=0, T=10)
+    assert other.beta > 10 * sb.beta
+    kw = {"H": 1, "eta": 1e-3, "Q": 1.0, "R": 0.1}
+    for good in (kd, sb):
+        SafetyFilter.from_certificate(good, H=1).wrap(RLSController((0.9, 0.1), 0.15, H=1))
+    for bad in (dataclasses.replace(kd, beta=1e3), dataclasses.replace(sb, beta=1e3), other):
+        with pytest.raises(InputError, match="does not hold for this loop"):
+            SafetyFilter.from_certificate(bad, H=1).wrap(RLSController((0.9, 0.1), 0.15, H=1))
+        with pytest.raises(InputError, match="does not hold for this loop"):
+            OCOController.from_certificate(bad, (0.9, 0.1), 0.15, **kw)

@@ -159,7 +159,7 @@ def test_a_certificate_for_another_plant_is_refused_at_wrap():
     for cert in (rep.certificate, rep):  # the certificate, and a report that holds one
         with pytest.raises(InputError, match="cert does not hold for this plant"):
             SafetyFilter.from_certificate(cert, H=3).wrap(other)
-    with pytest.raises(InputError, match="computed for another nominal loop"):
+    with pytest.raises(InputError, match="uncertainty must be nu x nu = 2 x 2"):
         SafetyFilter.from_certificate(rep.known_delta, H=3).wrap(other)
     # the plant it was computed for is accepted, and a copy with another form keeps the check
     own = RLSController(ex.plant, ex.K, H=3)
@@ -236,7 +236,7 @@ def test_oco_from_certificate_checks_the_certificate_against_its_plant():
     assert OCOController.from_certificate(rep.certificate, ex.plant, ex.K, **kw).beta == rep.beta
     with pytest.raises(InputError, match="cert does not hold for this plant"):
         OCOController.from_certificate(rep.certificate, (0.99, 0.1), 0.05, **kw)
-    with pytest.raises(InputError, match="computed for another nominal loop"):
+    with pytest.raises(InputError, match="does not hold for this loop with its uncertainty"):
         OCOController.from_certificate(rep.known_delta, sc.plant, sc.K, **kw)
 
 
@@ -281,13 +281,13 @@ def test_known_delta_and_boundary_licences_hold_for_their_own_loop_only():
     kd = known_delta_beta(build_lft(ex.plant, ex.K), ex.Delta)
     f = SafetyFilter.from_certificate(kd, H=1)
     f.wrap(RLSController(ex.plant, ex.K, H=1))  # its own plant
-    with pytest.raises(InputError, match="computed for another nominal loop"):
+    with pytest.raises(InputError, match="does not hold for this loop with its uncertainty"):
         f.wrap(RLSController(sc.plant, sc.K, H=1))  # same sizes, boundary 0.5528 < kd.beta
     sb = stability_boundary(ex.plant, ex.K, ex.Delta, lift=1, n_constant=0, T=10)
     SafetyFilter.from_certificate(sb, H=1).wrap(RLSController(ex.plant, ex.K, H=1))
     with pytest.raises(InputError, match="FIR length H = 1; it does not license H = 2"):
         SafetyFilter.from_certificate(sb, H=2)
-    with pytest.raises(InputError, match="computed for another nominal loop"):
+    with pytest.raises(InputError, match="does not hold for this loop with its uncertainty"):
         SafetyFilter.from_certificate(sb, H=1).wrap(RLSController(sc.plant, sc.K, H=1))
 
 
