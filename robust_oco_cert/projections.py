@@ -614,6 +614,11 @@ def constraint_from_certificate(
     >>> constraint_from_certificate(NS(certified=True, beta=2.0, norm="l2"), H=4)
     (1.0, 'l2', 4)
     """
+    from .certificate import Certificate
+
+    inner = getattr(cert, "certificate", None)
+    if isinstance(inner, Certificate):  # a result holding one: the proof's numbers, not its own
+        cert = inner
     certified = getattr(cert, "certified", None)
     if not isinstance(certified, bool | np.bool_):
         raise InputError(
@@ -675,6 +680,9 @@ def check_licence(cert: Any, lft: Any, *, H: int, weight: Any = None) -> None:
             raise InputError(f"cert ({type(cert).__name__}) does not record its uncertainty, so "
                              "it cannot be checked for this loop")
         if isinstance(cert, StabilityBoundary):
+            if cert.norm != "linf":
+                raise InputError(f"a stability boundary bounds ||M_t||_inf->inf; this one "
+                                 f"says norm = {cert.norm!r}")
             if H != cert.loop.H:
                 raise InputError(f"the stability boundary is for gains of FIR length H = "
                                  f"{cert.loop.H}; it does not license H = {H}")

@@ -115,6 +115,11 @@ class FilterStep:
         return float(np.abs(self.command - self.proposed).max()) if self.command.size else 0.0
 
 
+#: Windows with ``‖W‖_∞`` below this are filtered on an exactly rescaled copy (their products
+#: would round in the subnormal range).
+_TINY_WINDOW = 2.0**-400
+
+
 class SafetyFilter:
     """Filter proposed FIR coefficients onto the certified safe set (module docstring).
 
@@ -282,6 +287,14 @@ class SafetyFilter:
                 f"M must have shape (nu, nx*H) with H = {self.H} and W shape (nx*H,); found "
                 f"M {M_.shape}, W {W_.shape}"
             )
+        wmax = float(np.abs(W_).max()) if W_.size else 0.0
+        if 0.0 < wmax < _TINY_WINDOW and math.isfinite(wmax):
+            # products of such a window round in the subnormal range, which can push the
+            # gains above beta; the filter is homogeneous in W, so it runs on W 2^-e (exact)
+            step = self.filter(M_, np.ldexp(W_, -math.frexp(wmax)[1]))
+            u_hat = M_ @ W_
+            u = step.gains @ W_ if self.form == "cvxpy" else self.saturate(u_hat, W_)
+            return FilterStep(command=u, gains=step.gains, proposed=u_hat, active=step.active)
         u_hat = M_ @ W_
         overflow = False
         if not np.isfinite(u_hat).all():  # one check on the hot path: any NaN/inf reaches u_hat
@@ -383,6 +396,10 @@ class SafetyFilter:
             return
         from .lft import build_lft
 
+        beta, norm, _ = constraint_from_certificate(self.certificate, H=self.H)
+        if self.norm != norm or not self.beta <= beta:
+            raise InputError(f"the filter (norm {self.norm!r}, beta {self.beta!r}) is not the "
+                             f"set its certificate licenses (norm {norm!r}, beta {beta!r})")
         lft = build_lft((controller.A, controller.B), controller.baseline,
                         estimator=controller.estimator)
         check_licence(self.certificate, lft, H=self.H, weight=self.weight)

@@ -162,3 +162,45 @@ def test_known_delta_and_boundary_licences_are_rechecked_for_the_loop():
             SafetyFilter.from_certificate(bad, H=1).wrap(RLSController((0.9, 0.1), 0.15, H=1))
         with pytest.raises(InputError, match="does not hold for this loop"):
             OCOController.from_certificate(bad, (0.9, 0.1), 0.15, **kw)
+
+
+def test_a_licence_is_read_from_its_proof_and_a_filter_matches_it():
+    """A BetaResult's own beta rewritten (1000 for a proven 0.053), a linf boundary relabelled
+    l2, or a filter whose beta is changed after it was built: none licenses more than proven."""
+    import dataclasses
+
+    from robust_oco_cert import (
+        OCOController,
+        RLSController,
+        SafetyFilter,
+        max_beta,
+        stability_boundary,
+    )
+
+    lft = build_lft((0.9, 0.1), 0.15)
+    res = max_beta(lft, 7.33)
+    f = SafetyFilter.from_certificate(dataclasses.replace(res, beta=1e3), H=1)
+    assert f.beta == res.certificate.beta < 0.06
+    kw = {"H": 1, "eta": 1e-3, "Q": 1.0, "R": 0.1}
+    assert OCOController.from_certificate(dataclasses.replace(res, beta=1e3), (0.9, 0.1), 0.15,
+                                          **kw).beta == res.certificate.beta
+    sb = stability_boundary((0.9, 0.1), 0.15, 0.5, lift=1, n_constant=0, T=10)
+    relabelled = dataclasses.replace(sb, norm="l2")
+    with pytest.raises(InputError, match="a stability boundary bounds"):
+        SafetyFilter.from_certificate(relabelled, H=1).wrap(RLSController((0.9, 0.1), 0.15, H=1))
+    g = SafetyFilter.from_certificate(res, H=1)
+    g.beta = 1e3
+    with pytest.raises(InputError, match="is not the set its certificate licenses"):
+        g.wrap(RLSController((0.9, 0.1), 0.15, H=1))
+
+
+@pytest.mark.parametrize("norm", ["linf", "l2"])
+@pytest.mark.parametrize("form", ["explicit", "saturation"])
+def test_gains_stay_within_beta_on_subnormal_windows(norm, form):
+    from robust_oco_cert import SafetyFilter
+
+    f = SafetyFilter(9.58, 1, norm=norm, form=form)
+    for w in (2.71e-162, 1e-200, 1e-321, 5e-324):
+        st = f.filter(np.array([[50.0]]), np.array([w]))
+        g = float(np.abs(st.gains).max())
+        assert g <= 9.58 * (1 + 4e-16), (w, g)  # the saturation form may exceed by 1 ulp
