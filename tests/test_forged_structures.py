@@ -10,12 +10,25 @@ sign pattern destabilises the true loop (spectral radius of the product 1.002).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
-from robust_oco_cert import Certificate, InputError, build_lft, certify_margin, lai_seiler
+from robust_oco_cert import (
+    Certificate,
+    InputError,
+    OCOController,
+    RLSController,
+    SafetyFilter,
+    build_lft,
+    certify_margin,
+    known_delta_beta,
+    lai_seiler,
+    max_beta,
+    stability_boundary,
+)
 from robust_oco_cert._json import content_digest
 from robust_oco_cert.kyp import lmi_data, solve_lmi
 from robust_oco_cert.structure import Structure
@@ -81,8 +94,6 @@ def test_genuine_structured_certificates_still_verify(norm):
 
 
 def _paper_l2_body() -> dict:
-    from robust_oco_cert import max_beta
-
     return max_beta(build_lft((0.9, 0.1), 0.15), 1.0, norm="l2").certificate.to_dict()
 
 
@@ -139,16 +150,6 @@ def test_known_delta_and_boundary_licences_are_rechecked_for_the_loop():
     """Licences are recomputed for the wrapped loop with their Delta, not trusted: a rewritten
     beta (genuine 16.9, claimed 1000; M_t = -100 gives spectral radius 5.0 with Delta = 0.5)
     or a result of another plant is refused."""
-    import dataclasses
-
-    from robust_oco_cert import (
-        OCOController,
-        RLSController,
-        SafetyFilter,
-        known_delta_beta,
-        stability_boundary,
-    )
-
     lft = build_lft((0.9, 0.1), 0.15)
     kd = known_delta_beta(lft, 0.5)
     sb = stability_boundary((0.9, 0.1), 0.15, 0.5, lift=1, n_constant=0, T=10)
@@ -167,16 +168,6 @@ def test_known_delta_and_boundary_licences_are_rechecked_for_the_loop():
 def test_a_licence_is_read_from_its_proof_and_a_filter_matches_it():
     """A BetaResult's own beta rewritten (1000 for a proven 0.053), a linf boundary relabelled
     l2, or a filter whose beta is changed after it was built: none licenses more than proven."""
-    import dataclasses
-
-    from robust_oco_cert import (
-        OCOController,
-        RLSController,
-        SafetyFilter,
-        max_beta,
-        stability_boundary,
-    )
-
     lft = build_lft((0.9, 0.1), 0.15)
     res = max_beta(lft, 7.33)
     f = SafetyFilter.from_certificate(dataclasses.replace(res, beta=1e3), H=1)
@@ -197,8 +188,6 @@ def test_a_licence_is_read_from_its_proof_and_a_filter_matches_it():
 @pytest.mark.parametrize("norm", ["linf", "l2"])
 @pytest.mark.parametrize("form", ["explicit", "saturation"])
 def test_gains_stay_within_beta_on_subnormal_windows(norm, form):
-    from robust_oco_cert import SafetyFilter
-
     f = SafetyFilter(9.58, 1, norm=norm, form=form)
     for w in (2.71e-162, 1e-200, 1e-321, 5e-324):
         st = f.filter(np.array([[50.0]]), np.array([w]))
