@@ -249,7 +249,7 @@ class SafetyFilter:
             return 0.0
         if self.norm == "linf":  # one reduction of |W|: faster than W.max() and W.min() here
             return self.beta * float(np.abs(W).max())
-        return self.beta * math.sqrt(W @ W)
+        return self.beta * math.hypot(*W)  # no overflow or underflow of the squares
 
     def saturate(self, proposed: np.ndarray, W: np.ndarray) -> np.ndarray:
         """Return the filtered command from the proposed command alone (the saturation form).
@@ -260,7 +260,7 @@ class SafetyFilter:
         r = self.limit(W)
         if self.norm == "linf":
             return np.minimum(np.maximum(proposed, -r), r)
-        n = math.sqrt(proposed @ proposed)
+        n = math.hypot(*proposed)
         return proposed * (r / n) if n > r else proposed.copy()
 
     def filter(self, M: Any, W: Any) -> FilterStep:
@@ -330,7 +330,7 @@ class SafetyFilter:
         r_s = math.ldexp(r, -e)  # the limit on the scale of v (may underflow to 0: r << M W)
         if self.norm == "linf":
             return np.where(np.abs(v) > r_s, np.sign(v) * r, np.ldexp(v, e))
-        n = math.sqrt(v @ v)
+        n = math.hypot(*v)
         return v * (r / n) if n > r_s else np.ldexp(v, e)
 
     def _explicit(self, M: np.ndarray, W: np.ndarray, u: np.ndarray, u_hat: np.ndarray
@@ -365,9 +365,13 @@ class SafetyFilter:
         if math.isinf(self.beta):
             return M.copy()
         out = np.zeros_like(M)
-        if self.norm == "l2":
-            n2 = float(W @ W)
-            return np.outer(u, W) / n2 if n2 > 0.0 else out
+        if self.norm == "l2":  # u W' / ‖W‖², on W 2^-e (exact) so the square cannot overflow
+            wmax = float(np.abs(W).max()) if W.size else 0.0
+            if wmax == 0.0:
+                return out
+            e = math.frexp(wmax)[1]
+            Ws = np.ldexp(W, -e)
+            return np.outer(np.ldexp(u, -e), Ws) / float(Ws @ Ws)
         j = int(np.argmax(np.abs(W)))
         if W[j] != 0.0:
             out[:, j] = u / W[j]
@@ -520,4 +524,10 @@ def _solve_cvxpy(M: np.ndarray, W: np.ndarray, u_hat: np.ndarray, beta: float) -
     if val is None:
         raise SolverError(f"{solver} returned no point for the safety-filter LP; use "
                           "form='explicit', which needs no solver")
-    return np.array(val, dtype=float) / scale
+    gains = np.array(val, dtype=float) / scale
+    # the solver meets the row-sum constraint only to its tolerance: rows above beta are
+    # projected onto the l1 ball, so the applied gains are in the certified set
+    over = np.abs(gains).sum(axis=1) > beta
+    if over.any():
+        gains[over] = project_rows_l1(gains[over], beta) if beta > 0 else 0.0
+    return gains

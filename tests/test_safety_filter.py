@@ -300,3 +300,24 @@ def test_a_certificate_that_does_not_verify_is_refused_at_once():
     cert = certify_margin(ex.plant, ex.K, uncertainty=ex.Delta).certificate
     with pytest.raises(InputError, match="the certificate does not verify"):
         SafetyFilter.from_certificate(dataclasses.replace(cert, beta=5.0), H=1)
+
+
+def test_the_cvxpy_form_applies_gains_within_beta():
+    """Clarabel meets the row-sum constraint only to its tolerance (1.0021 beta was found on
+    large proposals): the rows above beta are projected onto the l1 ball."""
+    rng = np.random.default_rng(7)
+    f = SafetyFilter(0.052996, 4, form="cvxpy")
+    for _ in range(10):
+        M = rng.standard_normal((2, 4)) * 1e9 * 0.053
+        W = rng.standard_normal(4)
+        assert np.abs(f.filter(M, W).gains).sum(axis=1).max() <= 0.052996
+
+
+def test_l2_filter_on_windows_whose_squares_overflow_or_underflow():
+    f = SafetyFilter(6.775, 2, norm="l2")
+    W = np.array([1e155, 1e155])  # W @ W overflows; the command M W does not
+    st = f.filter(np.array([[100.0, 100.0]]), W)
+    assert np.all(np.isfinite(st.gains)) and np.linalg.norm(st.gains, 2) <= 6.775 * (1 + 1e-15)
+    assert abs(st.command[0]) <= f.limit(W) * (1 + 1e-15)
+    tiny = np.array([1e-170, 0.0])  # its square underflows to 0
+    assert f.saturate(np.array([1e-165]), tiny)[0] <= f.limit(tiny)
