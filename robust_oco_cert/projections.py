@@ -51,6 +51,7 @@ __all__ = [
     "PROJECTIONS",
     "PROJECTION_METHODS",
     "check_licence",
+    "check_licence_form",
     "constraint_from_certificate",
     "gain_norm",
     "induced_inf_norm",
@@ -647,6 +648,44 @@ def constraint_from_certificate(
     return beta / math.sqrt(H_), norm, H_
 
 
+def check_licence_form(cert: Any, *, H: int, weight: Any = None) -> None:
+    """Raise :class:`InputError` unless ``cert`` is a licence :func:`check_licence` can check.
+
+    The checks that need no plant: a result of a checkable kind, a certificate that verifies
+    from its stored data (and comes with its ``weight`` if weighted), a stability boundary of
+    the ``H`` and norm it proves that records its ``Δ``.
+    """
+    from .boundary import StabilityBoundary
+    from .certificate import Certificate
+    from .search_results import KnownDeltaResult
+
+    if isinstance(cert, StabilityBoundary | KnownDeltaResult):
+        if cert.uncertainty is None:
+            raise InputError(f"cert ({type(cert).__name__}) does not record its uncertainty, so "
+                             "it cannot be checked for this loop")
+        if isinstance(cert, StabilityBoundary):
+            if cert.norm != "linf":
+                raise InputError(f"a stability boundary bounds ||M_t||_inf->inf; this one "
+                                 f"says norm = {cert.norm!r}")
+            if H != cert.loop.H:
+                raise InputError(f"the stability boundary is for gains of FIR length H = "
+                                 f"{cert.loop.H}; it does not license H = {H}")
+        return
+    inner = getattr(cert, "certificate", cert)  # a BetaResult's
+    if not isinstance(inner, Certificate):
+        raise InputError(
+            "cert must be a Certificate, a BetaResult, a KnownDeltaResult or a StabilityBoundary "
+            f"(results that can be checked against the plant); found {type(cert).__name__}. "
+            "For a bound you vouch for yourself, pass beta directly"
+        )
+    v = inner.verify(recompute_norms=False)
+    if not v:
+        raise InputError(f"the certificate does not verify: {v.reason}")
+    if inner.weighted and weight is None:
+        raise InputError("the certificate is for a weighted P11: pass its weight= (W_Delta) so "
+                         "that it can be checked against this plant")
+
+
 def check_licence(cert: Any, lft: Any, *, H: int, weight: Any = None) -> None:
     """Raise :class:`InputError` unless ``cert`` licenses ``H``-tap gains for the loop ``lft``.
 
@@ -670,22 +709,13 @@ def check_licence(cert: Any, lft: Any, *, H: int, weight: Any = None) -> None:
         ``W_Delta`` of a weighted certificate.
     """
     from .boundary import StabilityBoundary, switched_loop
-    from .certificate import Certificate
     from .search import known_delta_beta
     from .search_results import KnownDeltaResult
     from .structure import weighted_P11
 
+    check_licence_form(cert, H=H, weight=weight)
     if isinstance(cert, StabilityBoundary | KnownDeltaResult):
-        if cert.uncertainty is None:
-            raise InputError(f"cert ({type(cert).__name__}) does not record its uncertainty, so "
-                             "it cannot be checked for this loop")
         if isinstance(cert, StabilityBoundary):
-            if cert.norm != "linf":
-                raise InputError(f"a stability boundary bounds ||M_t||_inf->inf; this one "
-                                 f"says norm = {cert.norm!r}")
-            if H != cert.loop.H:
-                raise InputError(f"the stability boundary is for gains of FIR length H = "
-                                 f"{cert.loop.H}; it does not license H = {H}")
             loop = switched_loop((lft.A, lft.B), lft.baseline, cert.uncertainty, H=H,
                                  estimator=lft.estimator)
             ok = loop.nz == cert.loop.nz and loop.n_vertices == cert.loop.n_vertices and \
@@ -698,15 +728,6 @@ def check_licence(cert: Any, lft: Any, *, H: int, weight: Any = None) -> None:
                              "for this loop with its uncertainty; compute it for this plant")
         return
     inner = getattr(cert, "certificate", cert)  # a BetaResult's
-    if not isinstance(inner, Certificate):
-        raise InputError(
-            "cert must be a Certificate, a BetaResult, a KnownDeltaResult or a StabilityBoundary "
-            f"(results that can be checked against the plant); found {type(cert).__name__}. "
-            "For a bound you vouch for yourself, pass beta directly"
-        )
-    if inner.weighted and weight is None:
-        raise InputError("the certificate is for a weighted P11: pass its weight= (W_Delta) so "
-                         "that it can be checked against this plant")
     v = inner.verify(against=weighted_P11(lft, weight) if inner.weighted else lft)
     if not v:
         raise InputError(f"cert does not hold for this plant: {v.reason}")

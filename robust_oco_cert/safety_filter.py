@@ -73,6 +73,7 @@ from .learners import DisturbanceController, window
 from .projections import (
     CVXPY_SOLVER_OPTIONS,
     check_licence,
+    check_licence_form,
     constraint_from_certificate,
     project_rows_l1,
 )
@@ -197,30 +198,10 @@ class SafetyFilter:
         >>> SafetyFilter.from_certificate(cert, H=4)
         SafetyFilter(beta=0.05, H=4, norm='linf', form='explicit')
         """
-        from .boundary import StabilityBoundary
-        from .certificate import Certificate
-        from .search_results import KnownDeltaResult
-
         beta, norm, H_ = constraint_from_certificate(cert, H=H)
         if H_ is None:
             raise InputError("H is required with an l-inf certificate (it holds for any H)")
-        if isinstance(cert, StabilityBoundary) and H_ != cert.loop.H:
-            raise InputError(f"the stability boundary is for gains of FIR length H = "
-                             f"{cert.loop.H}; it does not license H = {H_}")
-        inner = getattr(cert, "certificate", cert)  # a BetaResult's
-        if isinstance(inner, Certificate):
-            v = inner.verify(recompute_norms=False)
-            if not v:
-                raise InputError(f"the certificate does not verify: {v.reason}")
-            if inner.weighted and weight is None:
-                raise InputError("the certificate is for a weighted P11: pass its weight= "
-                                 "(W_Delta) so that wrap can check it against the plant")
-        elif not isinstance(cert, StabilityBoundary | KnownDeltaResult):
-            raise InputError(
-                "cert must be a Certificate, a BetaResult, a KnownDeltaResult or a "
-                f"StabilityBoundary (results that wrap can check against the plant); found "
-                f"{type(cert).__name__}. For a bound you vouch for, use SafetyFilter(beta, H)"
-            )
+        check_licence_form(cert, H=H_, weight=weight)  # what needs no plant, at once
         out = cls(beta, H_, norm=norm, form=form)
         out.certificate, out.weight = cert, weight
         return out

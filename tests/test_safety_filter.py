@@ -223,7 +223,7 @@ def test_a_weighted_certificate_is_checked_with_its_weight():
 def test_only_results_that_can_be_checked_license_a_filter():
     from types import SimpleNamespace as NS
 
-    with pytest.raises(InputError, match="For a bound you vouch for, use SafetyFilter"):
+    with pytest.raises(InputError, match="For a bound you vouch for yourself, pass beta directly"):
         SafetyFilter.from_certificate(NS(certified=True, beta=1e9, norm="linf"), H=1)
 
 
